@@ -13,11 +13,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import PPoly, make_interp_spline
 
 from .checks import time_vector
 from .errors import UserError
 from .planar import rotate_y
+from .splines import Piecewise, interpolating_spline, linear
 
 
 class MotionError(UserError):
@@ -37,27 +37,27 @@ def _check(t, values: dict, source: str) -> np.ndarray:
     return t
 
 
-def _linear_pp(t, y) -> PPoly:
-    return PPoly.from_spline(make_interp_spline(t, y, k=1))
+def _linear_pp(t, y) -> Piecewise:
+    return linear(t, y)
 
 
-def from_position(t, y, source: str = "position", name: str = "y") -> PPoly:
+def from_position(t, y, source: str = "position", name: str = "y") -> Piecewise:
     """A quintic interpolating spline through sampled positions (m or rad); needs at least 6 samples."""
     t = _check(t, {name: y}, source)
     if t.size < 6:
         raise MotionError(f"{source}: quintic interpolation of {name} needs at least 6 samples, got {t.size}")
-    return PPoly.from_spline(make_interp_spline(t, np.asarray(y, float), k=5))
+    return interpolating_spline(t, np.asarray(y, float), k=5)
 
 
 def from_acceleration(t, a, y0: float = 0.0, v0: float = 0.0, source: str = "acceleration",
-                      name: str = "a") -> PPoly:
+                      name: str = "a") -> Piecewise:
     """Position history from sampled accelerations joined linearly and integrated exactly twice from the
     initial position y0 and velocity v0."""
     t = _check(t, {name: a}, source)
     return _integrate(_integrate(_linear_pp(t, np.asarray(a, float)), v0), y0)
 
 
-def _integrate(pp: PPoly, y0: float) -> PPoly:
+def _integrate(pp: Piecewise, y0: float) -> Piecewise:
     """The antiderivative that equals y0 at the start."""
     anti = pp.antiderivative()
     anti.c[-1] += y0 - anti(pp.x[0])  # c[-1] holds every piece's constant: the shift keeps continuity
@@ -66,11 +66,11 @@ def _integrate(pp: PPoly, y0: float) -> PPoly:
 
 @dataclass
 class BaseMotion:
-    """T1 motion: `x`, `z`, `pitch` are PPoly of time (m, m, rad). Call it at t for (q_b, v_b, a_b)."""
+    """T1 motion: `x`, `z`, `pitch` are Piecewise of time (m, m, rad). Call it at t for (q_b, v_b, a_b)."""
 
-    x: PPoly
-    z: PPoly
-    pitch: PPoly
+    x: Piecewise
+    z: Piecewise
+    pitch: Piecewise
     source: str = "T1 motion"
 
     @property

@@ -73,7 +73,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.integrate import cumulative_trapezoid
 
 from .checks import time_vector
 from .errors import UserError
@@ -179,9 +178,16 @@ def smoothed(t, y, cfc=DEFAULT_CFC, y0=None, v0=None):
     y0 = y[0] if y0 is None else np.broadcast_to(np.asarray(y0, dtype=float), y.shape[1:])
     v0 = (-3.0 * y[0] + 4.0 * y[1] - y[2]) / (2.0 * dt) if v0 is None else \
         np.broadcast_to(np.asarray(v0, dtype=float), y.shape[1:])
-    v_s = v0 + cumulative_trapezoid(a_s, dx=dt, axis=0, initial=0.0)
-    y_s = y0 + cumulative_trapezoid(v_s, dx=dt, axis=0, initial=0.0)
+    v_s = v0 + _running_integral(a_s, dt)
+    y_s = y0 + _running_integral(v_s, dt)
     return y_s, v_s, a_s
+
+
+def _running_integral(f, dt: float) -> np.ndarray:
+    """The trapezoidal running integral of samples f (rows) at step dt from 0 (scipy.integrate's
+    cumulative_trapezoid(f, dx=dt, axis=0, initial=0), the same sums; scipy.integrate's import costs a
+    pipeline about 0.7 s)."""
+    return np.concatenate([np.zeros((1,) + f.shape[1:]), np.cumsum(dt * (f[1:] + f[:-1]) / 2.0, axis=0)])
 
 
 def torso_kinematics(t, head_x, head_z, head_pitch, rel_x, rel_z, rel_pitch, offset_x, offset_z,
