@@ -34,11 +34,10 @@ import numpy as np
 from . import isomme, resources
 from .checks import t1_angle_deg
 from .io import TIME, DataError, read_csv
-from .muscles import MODE_BY_SUBJECT, MODES
-from .names import GRAVITY
+from .names import GRAVITY, MUSCLE_MODE_BY_SUBJECT, MUSCLE_MODES
 from .params import load_toml
 
-__all__ = ["Axis", "CONTACT_BY_SUBJECT", "Case", "Corridor", "DEFAULT_RESPONSES", "DERIVED_RESPONSES", "KIND_DEFAULTS", "Runs", "SEED_CASES",
+__all__ = ["Axis", "CONTACT_BY_SUBJECT", "Case", "Corridor", "DEFAULT_CASE_ID", "DEFAULT_RESPONSES", "DERIVED_RESPONSES", "KIND_DEFAULTS", "Runs", "SEED_CASES",
            "Spec", "UNITS", "UNIT_RULES", "check_impact_velocity", "load_case", "resolve", "seed_case_status"]
 
 FOLDERS = ("inputs", "channels", "corridors")  # looked up in this order
@@ -484,6 +483,9 @@ NBDL_HEAD_AT = (0.09, 0.0)
 #: Largest |x|, |z| (m) of a [measured] head_at: a head-fixed point on or near the head.
 HEAD_AT_BOUND = 0.3
 
+#: The case folder (in the validation-data folder) each kind of case the shipped pipelines run is scored
+#: against by default (hn_pin.runner.KINDS; here for the pipelines to find it before importing the runner).
+DEFAULT_CASE_ID = {"frontal": "nbdl-15g-frontal", "cadaver": "stemper-2004-rear-2.6"}
 #: The explicit defaults of the two kinds of case the shipped pipelines run: what a case.toml that says
 #: nothing more than the shared NBDL and Stemper files means. Keys as in case.toml; a file's own value
 #: always wins. "responses" as the end time means: the latest time of any response channel, rounded up
@@ -565,7 +567,7 @@ class Spec:
     unscored: dict = field(default_factory=dict)
     #: the head-chest contact acts ([case] chin_chest_contact, default CONTACT_BY_SUBJECT)
     contact: bool = False
-    #: how a parameter set's Hill muscles act ([case] muscles: hn_pin.muscles.MODES, default by subject)
+    #: how a parameter set's Hill muscles act ([case] muscles: hn_pin.names.MUSCLE_MODES, default by subject)
     muscles: str = "active"
 
 
@@ -704,7 +706,7 @@ def resolve(case: Case, kind: str) -> Spec:
     if not isinstance(contact, bool):
         raise DataError(f"[case] chin_chest_contact is {contact!r}, expected true (a whole-body subject: the chin "
                         "meets the chest) or false (an isolated head-neck specimen)", path=toml)
-    muscles = _choice(toml, "[case] muscles", c.get("muscles", MODE_BY_SUBJECT[subject]), MODES)
+    muscles = _choice(toml, "[case] muscles", c.get("muscles", MUSCLE_MODE_BY_SUBJECT[subject]), MUSCLE_MODES)
     if muscles == "active" and subject == "pmhs":
         raise DataError("[case] muscles = 'active' for a PMHS; expected 'passive' (retained muscles: no tone, no "
                         "reflex) or 'none' (a ligamentous specimen)", path=toml)

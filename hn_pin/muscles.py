@@ -52,16 +52,14 @@ import numpy as np
 
 from . import kernels as K
 from .muscledata import MuscleData, load_muscles
-from .names import BODIES
+from .names import BODIES, MUSCLE_MODE_BY_SUBJECT, MUSCLE_MODES
 from .params import ParamError, check_keys, field, quantity
 
 __all__ = ["CONTROL_KEYS", "MODES", "MODE_BY_SUBJECT", "TONES", "Control", "Muscles", "load_control"]
 
-#: How the muscles act in a run: "active" (tone and reflexes), "passive" (activation 0: retained muscles of a
-#: PMHS, their passive fibre force only), "none" (ligamentous: no muscles).
-MODES = ("active", "passive", "none")
-#: [case] muscles' default by subject.
-MODE_BY_SUBJECT = {"volunteer": "active", "pmhs": "passive"}
+#: How the muscles act in a run, and [case] muscles' default by subject (one home: hn_pin.names, which the
+#: case loader reads without importing the compiled kernels).
+MODES, MODE_BY_SUBJECT = MUSCLE_MODES, MUSCLE_MODE_BY_SUBJECT
 #: [muscles] tone: who holds the initial posture, "muscles" (static optimisation, the rest in joint torques)
 #: or "joint" (the seed's joint torques alone).
 TONES = ("muscles", "joint")

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["BASE_JOINTS", "BODIES", "GRAVITY", "JOINT_LEVEL", "LEVELS", "LEVEL_CODE", "NECK_JOINTS", "Level", "level"]
+__all__ = ["BASE_JOINTS", "BODIES", "GRAVITY", "JOINT_LEVEL", "LEVELS", "LEVEL_CODE", "MUSCLE_MODES", "MUSCLE_MODE_BY_SUBJECT",
+           "NECK_JOINTS", "Level", "level"]
 
 
 @dataclass(frozen=True)
@@ -73,3 +74,11 @@ def level(name: str) -> Level:
             return lv
     raise KeyError(f"no spinal level {name!r}; expected e.g. "
                    f"{LEVELS[5].joint!r}, {LEVELS[5].anatomical!r}, {LEVELS[5].code!r} or {LEVELS[5].case!r}")
+
+
+#: How a parameter set's Hill muscles act in a run (a case's ``[case] muscles``; hn_pin.muscles): "active"
+#: (tone and reflexes), "passive" (activation 0: retained muscles of a PMHS, their passive fibre force only),
+#: "none" (ligamentous: no muscles).
+MUSCLE_MODES = ("active", "passive", "none")
+#: [case] muscles' default by subject.
+MUSCLE_MODE_BY_SUBJECT = {"volunteer": "active", "pmhs": "passive"}

@@ -25,8 +25,8 @@ import numpy as np
 import pinocchio as pin
 
 from . import pulses
-from .muscles import MODE_BY_SUBJECT
-from .cases import (CONTACT_BY_SUBJECT, KIND_DEFAULTS, RELATIVE_TO_T1, Case, Corridor, Runs, Spec, _default_response, check_impact_velocity,
+from .names import MUSCLE_MODE_BY_SUBJECT
+from .cases import (CONTACT_BY_SUBJECT, DEFAULT_CASE_ID, KIND_DEFAULTS, RELATIVE_TO_T1, Case, Corridor, Runs, Spec, _default_response, check_impact_velocity,
                     resolve)
 from .channels import CHANNELS, T1_LOAD, C, transfer_t1_load
 from .checks import time_in_run
@@ -74,14 +74,14 @@ class Kind:
 
 
 KINDS = {
-    "frontal": Kind("frontal", "frontal", "nbdl-15g-frontal", "NBDL 15 g frontal",
+    "frontal": Kind("frontal", "frontal", DEFAULT_CASE_ID["frontal"], "NBDL 15 g frontal",
                     ("head_t1_angle", "head_t1_x", "head_t1_z", "head_pitch", "head_ax", "head_az", "head_alpha"),
                     pulses.NBDL_DEFAULT,
                     {"oc_t1_x": ({"point": "oc", "frame": "t1", "quantity": "displacement", "direction": "x"},
                                  "the runs carry one head point only; OC was not measured"),
                      "oc_t1_z": ({"point": "oc", "frame": "t1", "quantity": "displacement", "direction": "z"},
                                  "the runs carry one head point only; OC was not measured")}),
-    "cadaver": Kind("cadaver", "rear", "stemper-2004-rear-2.6", "cadaver rear impact, Stemper 2004, 2.6 m/s",
+    "cadaver": Kind("cadaver", "rear", DEFAULT_CASE_ID["cadaver"], "cadaver rear impact, Stemper 2004, 2.6 m/s",
                     ("c2_c3_angle", "c3_c4_angle", "c4_c5_angle", "c5_c6_angle", "c6_c7_angle", "head_t1_angle",
                      "head_t1_retraction"), pulses.STEMPER_DEFAULT),
 }
@@ -194,7 +194,7 @@ def build(case: Case | None, kind: str, *, params=None, dt: float = 1e-4, t1_ang
     if case is None:
         d = KIND_DEFAULTS[kind]["case"]
         subject, posture, gravity = d["subject"], d["initial_posture"], d["gravity"]
-        contact, muscles = CONTACT_BY_SUBJECT[subject], MODE_BY_SUBJECT[subject]
+        contact, muscles = CONTACT_BY_SUBJECT[subject], MUSCLE_MODE_BY_SUBJECT[subject]
         pitch0 = np.radians(t1_angle_deg or 0.0)
         p = k.embedded
         t = pulses.grid(p["t_end_s"], p.get("dt_s", 5e-4))

@@ -30,12 +30,11 @@ KIND = "cadaver"
 
 def torso_check(args) -> dict:
     """The seed's equation (1) verified on the NBDL runs, if that case is in the data folder."""
-    from hn_pin.cases import load_case
+    from hn_pin.cases import DEFAULT_CASE_ID, load_case
     from hn_pin.io import data_root
-    from hn_pin.runner import KINDS
     from hn_pin.torso import verify_nbdl
     root = data_root(getattr(args, "data", None))
-    folder = root / KINDS["frontal"].case_id if root else None
+    folder = root / DEFAULT_CASE_ID["frontal"] if root else None
     if folder is None or not folder.is_dir():
         return {"status": "not run: the NBDL case (head and T1 both measured) is not in the data folder"}
     return verify_nbdl(load_case(folder))
@@ -50,9 +49,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     def go():
-        from hn_pin.cases import seed_case_status
-        from hn_pin.runner import KINDS
-        case = find_case(args, KINDS[KIND].case_id)
+        from hn_pin.cases import DEFAULT_CASE_ID, seed_case_status  # not the runner: run_case forks first
+        case = find_case(args, DEFAULT_CASE_ID[KIND])
         seed = seed_case_status("cadaver")
 
         def extra(scores):

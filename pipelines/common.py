@@ -8,6 +8,7 @@ import math
 import re
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -322,7 +323,7 @@ def finish(d: Path, run, hn, meta: dict, scores: dict, title: str, scores_name: 
     page = (q, trace, f"hn-pin: {title}{frame}", overlays(run, q))
     (d / "plots").mkdir(exist_ok=True)
     if helper is not None:
-        helper.submit(d, run, plots, title, n_posture, page)
+        helper.submit(d, Traces(run.t, run.channels), plots, title, n_posture, page, q_full)
         block = helper.done()
     else:
         def draw():
@@ -592,9 +593,19 @@ def import_outputs() -> None:
     import meshcat.animation  # noqa: F401
 
     import hn_pin.plots  # noqa: F401
+    import hn_pin.scores  # noqa: F401
 
 
 _CHILD: dict = {}
+
+
+class Traces(NamedTuple):
+    """What the output helper draws of a run: its times (s) and channels. Only these go to it: the run
+    itself also holds its force elements and model, whose unpickling would import the compiled kernels
+    (~0.4 s) into a helper that draws."""
+
+    t: np.ndarray
+    channels: dict
 
 
 def _prepare_outputs() -> None:
@@ -604,13 +615,13 @@ def _prepare_outputs() -> None:
     _CHILD["hn"] = load_model()
 
 
-def _draw_prepared(*job) -> None:
-    draw_outputs(*job, hn=_CHILD["hn"])
+def _draw_prepared(d, traces, responses, title, n_posture, page, q_full) -> None:
+    draw_outputs(d, traces, responses, title, n_posture, page, hn=_CHILD["hn"], q_full=q_full)
 
 
 def draw_outputs(d: Path, run, responses, title: str, n_posture: int, page, hn=None, q_full=None) -> None:
-    """An output helper's work: one plot per response (hn_pin.scores.plot_responses; none if responses is
-    None), the posture strip of model hn (default: hn_pin.model.load_model()) and the playback page, page =
+    """An output helper's work, for a run (or its :class:`Traces`, with q_full, the full model's q at each
+    sample, given): one plot per response (hn_pin.scores.plot_responses; none if responses is None), the posture strip of model hn (default: hn_pin.model.load_model()) and the playback page, page =
     (configurations, measured head path or None, title, overlays or None) as from display(); the muscle
     activations' plot of a run with muscles. Most response plots are drawn
     by a child forked from this process (:func:`alongside`: its imports are this one's) while this one

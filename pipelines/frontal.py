@@ -35,8 +35,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     def go():
-        from hn_pin.runner import KINDS
-        case = find_case(args, KINDS[KIND].case_id)
+        from hn_pin.cases import DEFAULT_CASE_ID   # not the runner: run_case forks its helper first
+        case = find_case(args, DEFAULT_CASE_ID[KIND])
         return run_case(args, KIND, "frontal", case, {"drop_inputs": ("z",) if args.no_t1_z else ()}, n_posture=7)
     return main_guard(go)
 
