@@ -31,8 +31,8 @@ hn_pin.pulses), 0.3 s, the volunteer parameter set, muscle tone on, the default 
 - startup_s: a pipeline's fixed cost, the wall time of a new process that imports the frontal pipeline and
   makes one run of 20 steps with every channel (imports, model, the embedded case, loading the compiled
   kernels, the interpreter's exit; startup_probe): what every pipeline pays besides its real work;
-- frontal_pipeline_s: wall time of `python -m pipelines.frontal --data DIR` in a subprocess (null, with the
-  reason, without data).
+- frontal_pipeline_s: wall time of `python -m pipelines.frontal --data DIR`, each run a new process into a
+  new folder (null, with the reason, without data).
 Times are medians of --repeat (wall clock, this machine, whatever else runs on it); the targets are ratios
 (issue 8): single_run_s <= 3 floor_s, scipy_best_s / single_run_s >= 5, batch >= 2000 runs/min on 2 cores;
 (issue 16): the sweep on 2 workers >= 1.7 x one process and >= 1000 runs/min, batch rating <= 3 ms per
@@ -244,18 +244,22 @@ def sweep_figures(runs, workers, repeat=1):
             "one_process_s": med("one_process_s"), "max_abs_diff": diff, "pairs": pairs}
 
 
-def frontal_pipeline(data):
+def frontal_pipeline(data, repeat=1):
+    """The median wall time of `repeat` runs of the frontal pipeline with every output, each a new process
+    into a new folder; (None, why) without the data or if a run fails."""
     if data is None or not Path(data).is_dir():
         return None, f"no validation data folder (--data or HN_PIN_DATA): {data}"
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "frontal"
-        t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-m", "pipelines.frontal", "--data", str(data), "--out", str(out)],
-                              capture_output=True, text=True)
-        sec = time.perf_counter() - t0
-    if proc.returncode != 0:
-        return None, f"pipelines.frontal exited {proc.returncode}: {proc.stderr.strip().splitlines()[-1:]}"
-    return sec, None
+    times = []
+    for _ in range(repeat):
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "frontal"
+            t0 = time.perf_counter()
+            proc = subprocess.run([sys.executable, "-m", "pipelines.frontal", "--data", str(data), "--out",
+                                   str(out)], capture_output=True, text=True)
+            times.append(time.perf_counter() - t0)
+        if proc.returncode != 0:
+            return None, f"pipelines.frontal exited {proc.returncode}: {proc.stderr.strip().splitlines()[-1:]}"
+    return float(np.median(times)), None
 
 
 def is_bench(path) -> bool:
@@ -363,7 +367,7 @@ def bench(args) -> int:
     res["startup_s"] = startup_time(args.repeat)
 
     # -- the frontal pipeline, wall time in a subprocess
-    sec, why = frontal_pipeline(args.data)
+    sec, why = frontal_pipeline(args.data, args.repeat)
     res["frontal_pipeline_s"] = sec
     if why:
         res["frontal_pipeline_note"] = why
