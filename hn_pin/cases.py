@@ -38,7 +38,8 @@ from .names import GRAVITY, MUSCLE_MODE_BY_SUBJECT, MUSCLE_MODES
 from .params import load_toml
 
 __all__ = ["Axis", "CONTACT_BY_SUBJECT", "Case", "Corridor", "DEFAULT_CASE_ID", "DEFAULT_RESPONSES", "DERIVED_RESPONSES", "KIND_DEFAULTS", "Runs", "SEED_CASES",
-           "Spec", "UNITS", "UNIT_RULES", "check_impact_velocity", "load_case", "resolve", "seed_case_status"]
+           "Spec", "UNITS", "UNIT_RULES", "check_impact_velocity", "contact_by_default", "load_case", "resolve",
+           "seed_case_status"]
 
 FOLDERS = ("inputs", "channels", "corridors")  # looked up in this order
 ISOMME_GROUP = "[isomme]"  # the channels of the ISO-MME data set share one time vector, like a folder's
@@ -433,9 +434,23 @@ TABLES = ("case", "source", "conventions", "channels", "units", "input", "measur
 CASE_KEYS = ("id", "title", "direction", "subjects", "subject", "tests", "impact_velocity_m_s",
              "t1_inclination_deg", "initial_posture", "gravity", "t_end_s", "reflex_start", "chin_chest_contact",
              "muscles")
-#: [case] chin_chest_contact's default by subject: the volunteers are whole bodies (the chin meets the chest);
-#: the PMHS cases are isolated head-neck complexes potted at T1 (no chest). A whole-body PMHS case says true.
+#: [case] chin_chest_contact's default by subject where the case does not describe its subjects (and for a
+#: kind's embedded default): the volunteers are whole bodies (the chin meets the chest); Stemper's PMHS, the
+#: cadaver kind's, are isolated head-neck complexes potted at T1 (no chest).
 CONTACT_BY_SUBJECT = {"volunteer": True, "pmhs": False}
+#: A [case] subjects text that describes an isolated head-neck specimen (no chest): "isolated", "head-neck
+#: complex(es)".
+ISOLATED = re.compile(r"\bisolated\b|\bhead[-\u2010-\u2013 ]?neck complex", re.I)
+
+
+def contact_by_default(subject: str, subjects) -> bool:
+    """[case] chin_chest_contact's default: off for an isolated head-neck specimen (a [case] subjects text
+    matching :data:`ISOLATED`), on for any other described subject (volunteers, and whole-body PMHS: a PMHS
+    frontal sled test has a chest for the chin to meet), and by subject (:data:`CONTACT_BY_SUBJECT`) where
+    the case does not describe its subjects."""
+    if isinstance(subjects, str) and subjects.strip():
+        return ISOLATED.search(subjects) is None
+    return CONTACT_BY_SUBJECT[subject]
 CHANNEL_KEYS = ("inputs", "responses")
 INPUT_KEYS = ("x", "z", "pitch", "frame", "cfc", "after_end")
 AXIS_KEYS = ("channel", "quantity")
@@ -565,7 +580,7 @@ class Spec:
     measured: dict
     responses: dict
     unscored: dict = field(default_factory=dict)
-    #: the head-chest contact acts ([case] chin_chest_contact, default CONTACT_BY_SUBJECT)
+    #: the head-chest contact acts ([case] chin_chest_contact, default contact_by_default)
     contact: bool = False
     #: how a parameter set's Hill muscles act ([case] muscles: hn_pin.names.MUSCLE_MODES, default by subject)
     muscles: str = "active"
@@ -702,7 +717,7 @@ def resolve(case: Case, kind: str) -> Spec:
         if measured and "point" not in meta.get("responses", {}).get(name, {}):
             _follow_head_point(name, r, measured)
         _check_response(case, toml, name, r, measured)
-    contact = c.get("chin_chest_contact", CONTACT_BY_SUBJECT[subject])
+    contact = c.get("chin_chest_contact", contact_by_default(subject, c.get("subjects")))
     if not isinstance(contact, bool):
         raise DataError(f"[case] chin_chest_contact is {contact!r}, expected true (a whole-body subject: the chin "
                         "meets the chest) or false (an isolated head-neck specimen)", path=toml)

@@ -289,7 +289,7 @@ class Forces:
             pts = {n: _planar(f.placement, f"frame {n}'s placement")[:2] for n, f in fr.items()}
             c = self.contact
             xf += [*pts["chin"], c.chin_radius, *pts["sternum_top"], *pts["sternum_bottom"], c.stiffness,
-                   c.exponent, c.damping]
+                   c.exponent, c.damping, c.tissue_thickness, c.bone_stiffness]
         tail = []
         if self.muscles is not None:
             from .muscles import body_frames

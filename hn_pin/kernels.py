@@ -337,8 +337,9 @@ CTL = 9
 #: 1 prismatic along the parent frame's x, 2 along its z), its placement in the parent's frame (x, z, pitch).
 KIN = 4
 #: Floats of the contact block (xi[XI_OCON]): the chin's centre (x, z) in the head's frame, its radius, the
-#: chest segment's ends (x, z), (x, z) in T1's, the law's stiffness, exponent and damping.
-CON = 10
+#: chest segment's ends (x, z), (x, z) in T1's, the law's stiffness, exponent and damping, the tissue
+#: thickness and the bone stiffness (0: no bone stage).
+CON = 12
 
 
 @_jit
@@ -395,7 +396,7 @@ def contact_state(q, v, xf, xi, frames, axes, out, nJ):
     J = np.empty((2, nn))
     point_jacobian(xi[XI_HEAD], xf[o], xf[o + 1], frames, axes, p, J)
     r, ax, az, bx, bz = xf[o + 2], xf[o + 3], xf[o + 4], xf[o + 5], xf[o + 6]
-    k, ex, dmp = xf[o + 7], xf[o + 8], xf[o + 9]
+    k, ex, dmp, th, kb = xf[o + 7], xf[o + 8], xf[o + 9], xf[o + 10], xf[o + 11]
     dx, dz = bx - ax, bz - az
     s = ((p[0] - ax) * dx + (p[1] - az) * dz) / (dx * dx + dz * dz)
     s = min(1.0, max(0.0, s))
@@ -416,11 +417,15 @@ def contact_state(q, v, xf, xi, frames, axes, out, nJ):
     for j in range(nn):
         rate -= nJ[j] * v[j]
     spring = k * delta ** ex
+    stiff = ex * k * delta ** (ex - 1.0)  # d spring / d delta
+    if kb > 0.0 and delta > th:           # the bone stage: the soft tissue between them compressed
+        spring += kb * (delta - th) ** ex
+        stiff += ex * kb * (delta - th) ** (ex - 1.0)
     f = spring * (1.0 + dmp * rate)
     out[1], out[2], out[3], out[4] = delta, rate, nx, nz
     if f > 0.0:
         out[0] = f
-        out[5] = ex * k * delta ** (ex - 1.0) * (1.0 + dmp * rate)
+        out[5] = stiff * (1.0 + dmp * rate)
         out[6] = spring * dmp
 
 

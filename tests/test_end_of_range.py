@@ -113,7 +113,9 @@ def test_the_contact_force_is_zero_apart_and_acts_along_its_normal(hn):
     K.contact_history(q[None], v[None], xf, xi, out)
     F, delta, rate, nx, nz = out[0, :5]
     assert delta > 0 and F > 0
-    assert F == pytest.approx(law.stiffness * delta ** law.exponent * (1 + law.damping * rate), rel=1e-12)
+    assert F == pytest.approx(float(law.force(delta, rate)), rel=1e-12)
+    assert F == pytest.approx(law.stiffness * delta ** law.exponent * (1 + law.damping * rate), rel=1e-12) \
+        if delta <= law.tissue_thickness else F > law.stiffness * delta ** law.exponent * (1 + law.damping * rate)
     # the generalised forces of the contact alone, at rest (no damping): minus the gradient of its energy
     tau = f.torques(np.zeros(1), q[None], np.zeros((1, 8)))[0] - np.asarray(f.joints.torque(0.0, q, np.zeros(8))[0])
     h = 1e-7
@@ -147,6 +149,74 @@ def test_energy_is_conserved_with_the_contact_on_and_damping_off(hn):
     assert drift[1] < 5e-3, drift
 
 
+def test_the_bone_stage_is_c1_and_its_energy_the_force_integral():
+    """The body's law (contact.toml) has a bone stage: beyond tissue_thickness its force rises by
+    k_b <delta - s>^p. The force is continuous with a continuous slope through s (p > 1), the elastic energy's
+    derivative is the force (no damping), and the kernel's dF/ddelta is the force's slope."""
+    law = replace(default_contact(), damping=0.0)
+    s, kb, p = law.tissue_thickness, law.bone_stiffness, law.exponent
+    assert kb > 0 and 0 < s < law.chin_radius and p > 1
+    for eps in (1e-6, 1e-8):
+        lo, hi = law.force(s - eps, 0.0), law.force(s + eps, 0.0)
+        slope = p * law.stiffness * s ** (p - 1)
+        assert abs(hi - lo) <= 2 * eps * slope * (1 + 1e-3) + kb * eps ** p * 1.01  # no jump
+    d = np.linspace(1e-4, law.chin_radius, 401)
+    h = 1e-8
+    np.testing.assert_allclose((law.energy(d + h) - law.energy(d - h)) / (2 * h), law.force(d, 0.0), rtol=1e-5)
+    beyond = d[d > s + 1e-4]
+    assert np.all(law.force(beyond, 0.0) > law.stiffness * beyond ** p)  # the stage adds force
+    # where the chin's centre would reach the chest line the force exceeds any the head brings in the shipped
+    # cases' pulses (some kN): the centre stays short of the line
+    assert law.force(law.chin_radius, 0.0) > 5e3
+
+
+def test_a_table_without_the_bone_stage_keeps_the_plain_law_and_half_of_it_is_refused(tmp_path):
+    from hn_pin.contact import load_contact
+    from hn_pin.params import ParamError
+    q = {k: {"value": v, "unit": u, "source": "test"} for k, v, u in
+         (("chin_radius", 0.022, "m"), ("stiffness", 2e5, "N/m^1.5"), ("exponent", 1.5, "1"), ("damping", 0.5, "s/m"))}
+    plain = load_contact({"model": "hunt_crossley", **q}, tmp_path / "c.toml")
+    assert plain.bone_stiffness == 0.0
+    assert plain.force(0.02, 0.0) == pytest.approx(2e5 * 0.02 ** 1.5, rel=1e-12)
+    with pytest.raises(ParamError, match="both tissue_thickness"):
+        load_contact({"model": "hunt_crossley", **q, "tissue_thickness": {"value": 0.01, "unit": "m", "source": "t"}},
+                     tmp_path / "c.toml")
+    bad = {"tissue_thickness": {"value": 0.0, "unit": "m", "source": "t"},
+           "bone_stiffness": {"value": 1e7, "unit": "N/m^1.5", "source": "t"}}
+    with pytest.raises(ParamError, match="tissue_thickness"):
+        load_contact({"model": "hunt_crossley", **q, **bad}, tmp_path / "c.toml")
+    with pytest.raises(Exception, match="bone_stiffness"):
+        Contact(0.02, 1e5, bone_stiffness=-1.0)
+
+
+def test_the_contact_default_follows_the_case_subjects(tmp_path, data_dir):
+    """[case] chin_chest_contact's default: off for the isolated head-neck complexes of Stemper's case, on for
+    whole-body subjects (a PMHS case whose subjects say so, the NBDL volunteers), by subject without a
+    subjects text; an explicit key wins."""
+    import shutil
+
+    from hn_pin import runner
+    from hn_pin.cases import contact_by_default, load_case
+
+    def contact(folder, kind="cadaver"):
+        return runner.build(load_case(folder), kind, any_direction=True).contact
+    assert contact(data_dir / "stemper-2004-rear-2.6") is False
+    assert contact(data_dir / "nbdl-15g-frontal", "frontal") is True
+    assert contact_by_default("pmhs", "8 whole-body PMHS, seated and belted on a sled") is True
+    assert contact_by_default("pmhs", "isolated head\u2013neck complexes") is False
+    assert contact_by_default("pmhs", None) is False and contact_by_default("volunteer", "") is True
+    folder = tmp_path / "pmhs"
+    shutil.copytree(data_dir / "stemper-2004-rear-2.6", folder)
+    toml = (folder / "case.toml").read_text()
+    whole = toml.replace('subjects = "10 post-mortem human subjects (5 M, 5 F), isolated head-neck complexes potted at '
+                         'T1 on a mini-sled"', 'subjects = "10 whole-body post-mortem human subjects"')
+    assert whole != toml
+    (folder / "case.toml").write_text(whole)
+    assert contact(folder) is True
+    (folder / "case.toml").write_text(whole.replace("[case]\n", "[case]\nchin_chest_contact = false\n", 1))
+    assert contact(folder) is False
+
+
 @pytest.mark.usefixtures("hn")
 def test_a_contact_law_refuses_non_physical_values():
     with pytest.raises(Exception, match="stiffness"):
@@ -155,20 +225,31 @@ def test_a_contact_law_refuses_non_physical_values():
         Contact(0.02, 1e5, exponent=0.5)
 
 
-def test_the_nbdl_pulse_without_muscles_stays_within_the_anatomical_range(hn, data_dir):
+@pytest.mark.parametrize("contact", [False, True])
+def test_the_nbdl_pulse_without_muscles_stays_within_the_anatomical_range(hn, data_dir, contact):
     """Issue 18: the NBDL 15 g pulse through the cadaver (PMHS, passive) defaults took the head 165 deg
     relative to T1; with the ends of range it stays within the anatomical bounds, every joint and the head,
-    and no run warning says anatomically impossible."""
+    and no run warning says anatomically impossible: an isolated neck (contact off) and a whole body, whose
+    chin meets the chest (the NBDL sled's subjects are whole bodies, so the contact is on by default)."""
     from hn_pin import runner
     from hn_pin.cases import load_case
     from hn_pin.channels import C
     setup = runner.build(load_case(data_dir / "nbdl-15g-frontal"), "cadaver", any_direction=True)
+    assert setup.contact is True
+    setup = replace(setup, contact=contact)
     run = runner.simulate(setup, hn)
-    assert np.degrees(np.max(run.channels[C["head_t1_angle"]])) < HEAD_T1_LIMIT_DEG
+    peak = np.degrees(np.max(run.channels[C["head_t1_angle"]]))
+    assert peak < HEAD_T1_LIMIT_DEG
     assert not [w for w in run.warnings if "anatomically impossible" in w], run.warnings
     from hn_pin.names import JOINT_LEVEL
     for j, name in enumerate(run.channels and setup.passive.springs.joint_names):
         assert np.degrees(np.max(np.abs(run.traj.q[:, j]))) < ANATOMICAL_LIMITS_DEG[JOINT_LEVEL[name]]
+    if contact:  # the bone stage holds the chin short of the chest line, the head well within its range
+        law = default_contact()
+        f = np.max(run.channels[C["contact_force"]])
+        assert f > law.force(law.tissue_thickness, 0.0)   # the soft tissue bottomed out
+        assert f < law.force(law.chin_radius, 0.0)        # the chin's centre never reached the chest line
+        assert peak < 100.0
 
 
 @pytest.mark.parametrize("case, kind", [("nbdl-15g-frontal", "frontal"), ("stemper-2004-rear-2.6", "cadaver")])
