@@ -32,9 +32,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import ParamError, check_keys, check_lower_bounds, field, quantity
+from .params import ParamError, check_keys, check_lower_bounds, field, load_toml, quantity
 
-__all__ = ["CONTACT_KEYS", "Contact", "load_contact"]
+__all__ = ["CONTACT_KEYS", "Contact", "load_contact", "load_contact_file"]
 
 #: Keys of a [contact] section: (key, unit) of its quantities, besides model = "hunt_crossley".
 CONTACT_KEYS = (("chin_radius", "m"), ("stiffness", "N/m^1.5"), ("exponent", "1"), ("damping", "s/m"))
@@ -105,3 +105,14 @@ def load_contact(table, file) -> Contact:
                              f"({dict(keys)[key]})")
     return Contact(v["chin_radius"], v["stiffness"], v["exponent"], v["damping"], str(file),
                    **{k: v[k] for k, _ in BONE_KEYS if k in v})
+
+
+def load_contact_file(file, named_by=None) -> Contact:
+    """The contact law of a file holding a [contact] section and nothing else (`named_by`: the parameter
+    file that names it, for the message of a file without the section)."""
+    doc = load_toml(file)
+    check_keys(doc, ("contact",), file, "top level", "section")
+    if "contact" not in doc:
+        raise ParamError(f"{file}: [contact]: missing section" + (f" (the contact law named by {named_by})"
+                                                                  if named_by is not None else ""))
+    return load_contact(doc["contact"], file)

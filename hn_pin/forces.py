@@ -26,8 +26,7 @@ import numpy as np
 from . import kernels as K
 from .errors import UserError
 from .model import HeadNeck
-from .contact import load_contact
-from .params import check_keys, load_toml
+from .contact import load_contact_file
 from .passive import PARAMS_DIR, PassiveJoints, SpringLaws, branch_energy, branch_moment
 from .translation import model_for
 
@@ -131,9 +130,7 @@ def default_contact():
     """The contact law of DEFAULT_CONTACT (read once per process)."""
     global _DEFAULT
     if _DEFAULT is None:
-        doc = load_toml(DEFAULT_CONTACT)
-        check_keys(doc, ("contact",), DEFAULT_CONTACT, "top level", "section")
-        _DEFAULT = load_contact(doc.get("contact"), DEFAULT_CONTACT)
+        _DEFAULT = load_contact_file(DEFAULT_CONTACT)
     return _DEFAULT
 
 

@@ -70,7 +70,7 @@ import numpy as np
 from . import kernels as _k
 from .kernels import STIFFENING_GUARD
 from .names import JOINT_LEVEL, NECK_JOINTS
-from .contact import load_contact
+from .contact import load_contact, load_contact_file
 from .muscles import load_control
 from .params import ParamError, check_keys, field, load_toml, quantity
 from .translation import load_translation
@@ -714,8 +714,4 @@ def _contact(value, path):
     if not file.is_file():
         raise ParamError(f"{path}: contact: the contact file {value!r} it names does not exist (looked for {file}; "
                          "a relative name is relative to this parameter file)")
-    doc = load_toml(file)
-    check_keys(doc, ("contact",), file, "top level", "section")
-    if "contact" not in doc:
-        raise ParamError(f"{file}: [contact]: missing section (the contact law named by {path})")
-    return load_contact(doc["contact"], file)
+    return load_contact_file(file, named_by=path)
