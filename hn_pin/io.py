@@ -151,13 +151,20 @@ def _is_float(cell: str) -> bool:
         return False
 
 
-def write_csv(path, time, columns: Mapping[str, object], header_time: str = TIME) -> Path:
+def float_texts(values) -> list[str]:
+    """Each value of a 1-D array as Python's ``repr`` of its float64 (the shortest text that reads back to the
+    identical number): how hn-pin writes numbers into CSV and ISO-MME files."""
+    return list(map(repr, np.asarray(values, dtype=float).tolist()))
+
+
+def write_csv(path, time, columns: Mapping[str, object], header_time: str = TIME, texts=None) -> Path:
     """Write ``time`` (s) and ``columns`` (name → 1-D array, SI units) as a CSV file, atomically.
 
     Everything is checked (1-D, equal lengths, finite, usable names) before anything is written. Values
     are written with Python's ``repr`` (the shortest text that reads back to the identical float64), to
     a temporary file in the same folder that is then renamed over ``path``: readers never see a
-    half-written file. Returns ``path``.
+    half-written file. ``texts`` (name -> :func:`float_texts` of that column, for some columns) spares a
+    caller who writes the same columns elsewhere formatting them twice. Returns ``path``.
     """
     path = Path(path)
     arrays = {header_time: np.asarray(time, dtype=float)}
@@ -177,8 +184,13 @@ def write_csv(path, time, columns: Mapping[str, object], header_time: str = TIME
         if not np.isfinite(a).all():
             k = int(np.argmax(~np.isfinite(a)))
             raise DataError(f"value {float(a[k])!r} at index {k}: expected finite numbers", path=path, column=name)
-    table = np.column_stack(list(arrays.values())) if arrays[header_time].size else np.empty((0, len(arrays)))
-    text = ",".join(arrays) + "\n" + "".join(",".join(map(repr, r)) + "\n" for r in table.tolist())
+    texts = dict(texts or {})
+    for name, a in arrays.items():
+        if name not in texts:
+            texts[name] = float_texts(a)
+        elif len(texts[name]) != a.size:
+            raise ValueError(f"write_csv: {len(texts[name])} texts for column {name!r} of {a.size} values")
+    text = ",".join(arrays) + "\n" + "".join(",".join(r) + "\n" for r in zip(*(texts[n] for n in arrays)))
     return write_text_atomic(path, text)
 
 

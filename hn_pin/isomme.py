@@ -38,7 +38,7 @@ from typing import Mapping, NamedTuple
 
 import numpy as np
 
-from .io import DataError, note_input
+from .io import DataError, float_texts, note_input
 
 __all__ = ["EDITION", "LABORATORY", "ISO_UNIT", "TO_SI", "IsoMmeError", "IsoChannel", "write_dataset",
            "write_run_dataset", "read_channels", "read_test_info", "sha256_of", "mme_file"]
@@ -119,7 +119,7 @@ def _num(x: float) -> str:
 
 
 def write_dataset(folder, t, channels: Mapping[str, object], units: Mapping[str, str], metadata: Mapping,
-                  *, test: str = "HNPIN") -> Path:
+                  *, test: str = "HNPIN", texts=None) -> Path:
     """Write channels as an ISO-MME data set into `folder` (created; must not hold a data set already).
 
     t: (n,) sample times, s, uniformly spaced (the interval is written, not the times). channels: 16-character
@@ -127,7 +127,8 @@ def write_dataset(folder, t, channels: Mapping[str, object], units: Mapping[str,
     to the ISO spelling by :data:`ISO_UNIT`. metadata: "title" (required); optional "case" (case id),
     "pipeline" (the type of the test), "params" (the parameter-set file: its path and sha256 are written),
     "names" (code -> channel name; default the code), "comments" (list of extra comment lines),
-    "timestamp" (datetime; default now, UTC). test: the test number, the files' stem.
+    "timestamp" (datetime; default now, UTC). test: the test number, the files' stem. texts: code ->
+    hn_pin.io.float_texts of that channel's values, where the caller has them already (the same text).
     Returns the path of the .mme file.
     """
     folder = Path(folder)
@@ -199,12 +200,17 @@ def write_dataset(folder, t, channels: Mapping[str, object], units: Mapping[str,
                 ("First global maximum value", _num(v.max())), ("Time of maximum value", _num(t[np.argmax(v)])),
                 ("First global minimum value", _num(v.min())), ("Time of minimum value", _num(t[np.argmin(v)])),
                 ("Data status", "ok")]
-        text = "".join(_line(*kv) for kv in head) + "".join(f"{x!r}\n" for x in v.tolist())
+        values = (texts or {}).get(code)
+        if values is None:
+            values = float_texts(v)
+        elif len(values) != n:
+            raise ValueError(f"write_dataset: channel {code}: {len(values)} texts for {n} values")
+        text = "".join(_line(*kv) for kv in head) + "\n".join(values) + "\n"
         (channel_dir / f"{test}.{k:03d}").write_text(text, encoding="utf-8")
     return folder / f"{test}.mme"
 
 
-def write_run_dataset(folder, run, meta: Mapping) -> Path:
+def write_run_dataset(folder, run, meta: Mapping, texts=None) -> Path:
     """A run's channels (hn_pin.simulation.Run) as an ISO-MME data set in `folder` (see write_dataset): the
     test number is the pipeline's name, the title names pipeline and case, the parameter set is the run's."""
     from .channels import describe
@@ -219,7 +225,7 @@ def write_run_dataset(folder, run, meta: Mapping) -> Path:
                           "comments": [f"step {run.settings.get('dt_s')} s, muscle tone "
                                        f"{run.settings.get('muscle_tone')}, base motion "
                                        f"{run.settings.get('base_motion')}"]},
-                         test=re.sub(r"[^A-Za-z0-9_.-]", "_", pipeline))
+                         test=re.sub(r"[^A-Za-z0-9_.-]", "_", pipeline), texts=texts)
 
 
 # ------------------------------------------------------------------------------------------------ reading

@@ -15,8 +15,8 @@ import numpy as np
 from hn_pin import __version__
 from hn_pin import channels as chn
 from hn_pin.cases import load_case
-from hn_pin.io import (DataError, Terminated, check_output_path, clear_signals, data_root, forget_inputs,
-                       output_dir, raise_if_signalled, signals_guarded, signals_quiet, write_csv)
+from hn_pin.io import (DataError, Terminated, check_output_path, clear_signals, data_root, float_texts,
+                       forget_inputs, output_dir, raise_if_signalled, signals_guarded, signals_quiet, write_csv)
 from hn_pin.isomme import write_run_dataset
 
 
@@ -287,12 +287,13 @@ def find_case(args, case_id: str | None):
 
 def write_run(folder: Path, run, hn, meta: dict) -> None:
     """timeseries.csv (every model channel) and run.json (settings, tone, channel dictionary) into folder."""
-    write_csv(folder / "timeseries.csv", run.t, run.channels)
+    texts = {code: float_texts(v) for code, v in run.channels.items()}  # one formatting for both files
+    write_csv(folder / "timeseries.csv", run.t, run.channels, texts=texts)
     info = {**meta, "settings": run.settings, "muscle_tone_Nm": dict(zip(hn.joint_ids, run.tone.tolist())),
             "q0": run.q0.tolist(), "warnings": list(getattr(run, "warnings", [])),
             "channels": {code: dict(zip(("description", "unit"), chn.describe(code))) for code in run.channels}}
     write_json(folder / "run.json", info)
-    write_run_dataset(folder / "iso-mme", run, meta)  # the same channels as an ISO/TS 13499 data set
+    write_run_dataset(folder / "iso-mme", run, meta, texts=texts)  # the same channels, an ISO/TS 13499 data set
 
 
 def display(run, trace=None, sled=None):

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hn_pin.io import DataError, data_root, output_dir, read_csv, write_csv
+from hn_pin.io import DataError, data_root, float_texts, output_dir, read_csv, write_csv
 
 GOOD = "time_s,a,b\n0,1,2\n0.001,1.5,-2e-3\n0.002,2,3\n"
 
@@ -180,3 +180,24 @@ def test_read_real_nbdl_file():
     t = read_csv(_real_data() / "nbdl-15g-frontal" / "channels" / "head_x.csv")
     assert len(t.columns) == 7 and len(t.time) == 599
     np.testing.assert_allclose(np.diff(t.time), 5e-4, atol=1e-9)
+
+
+def test_csv_and_iso_mme_written_from_shared_texts_equal_their_own(tmp_path):
+    """write_run formats each channel once (float_texts) for timeseries.csv and the ISO-MME set: the files are
+    byte for byte those each writer makes alone, and every number reads back identical."""
+    from hn_pin.isomme import write_dataset
+    rng = np.random.default_rng(7)
+    t = np.arange(50) * 1e-4
+    ch = {"11HEAD0000GRANY0": rng.standard_normal(50) * 1e-9, "11NECKUP00LCFOZ0": rng.standard_normal(50) * 1e3}
+    units = {"11HEAD0000GRANY0": "rad", "11NECKUP00LCFOZ0": "N"}
+    texts = {c: float_texts(v) for c, v in ch.items()}
+    a, b = write_csv(tmp_path / "a.csv", t, ch), write_csv(tmp_path / "b.csv", t, ch, texts=texts)
+    assert a.read_bytes() == b.read_bytes()
+    back = np.loadtxt(a, delimiter=",", skiprows=1)
+    assert np.array_equal(back[:, 1], ch["11HEAD0000GRANY0"]) and np.array_equal(back[:, 2], ch["11NECKUP00LCFOZ0"])
+    from datetime import datetime, timezone
+    meta = {"title": "x", "timestamp": datetime(2026, 1, 1, tzinfo=timezone.utc)}
+    write_dataset(tmp_path / "ia", t, ch, units, meta)
+    write_dataset(tmp_path / "ib", t, ch, units, meta, texts=texts)
+    for f in sorted((tmp_path / "ia" / "Channel").iterdir()):
+        assert f.read_bytes() == (tmp_path / "ib" / "Channel" / f.name).read_bytes()
