@@ -303,11 +303,15 @@ class _Planar:
 
 
 class _LoadModel:
-    """The joint wrenches of every sample in one call of Pinocchio's `rneaInParallel`, on a copy of the
-    model in which every neck joint is a planar joint - its revolute joint about y followed by two
-    prismatic joints along its own x and z, held at 0: the generalised forces RNEA returns for those are
-    the force components x, z and the moment about y that the lower body transmits to the upper one at
-    the joint centre, in the upper body's frame (the same wrench Pinocchio's data.f holds)."""
+    """The wrenches at the neck's lowest (C7-T1) and highest (OC) joints, every sample in one call of
+    Pinocchio's `rneaInParallel`, on a copy of the model in which those two joints are planar joints - the
+    revolute joint about y followed by two prismatic joints along its own x and z, held at 0: the
+    generalised forces RNEA returns for those are the force components x, z and the moment about y that
+    the lower body transmits to the upper one at the joint centre, in the upper body's frame (the same
+    wrench Pinocchio's data.f holds). The joints between stay revolute: the channels load no other level,
+    and each split joint adds two to the coordinates RNEA runs through."""
+
+    SPLIT = (0, -1)  #: the neck joints split, lowest and highest (None: every one): wrenches' rows, in order
 
     def __init__(self, hn):
         model, nb, nn = hn.model, hn.nb, hn.nn
@@ -317,23 +321,28 @@ class _LoadModel:
         for j in range(1, nb + 1):
             parent = m.addJoint(parent, model.joints[j], model.jointPlacements[j], model.names[j])
             m.appendBodyToJoint(parent, model.inertias[j], pin.SE3.Identity())
-        self.cols = []  # per neck joint: the generalised-force indices of (Fx, Fz, My)
+        split = set(range(nn)) if self.SPLIT is None else {k % nn for k in self.SPLIT}
+        self.cols, neck = [], []  # per split joint: the generalised-force indices of (Fx, Fz, My)
         for k in range(nn):
             j = nb + 1 + k
             ry = m.addJoint(parent, pin.JointModelRY(), model.jointPlacements[j], model.names[j])
-            px = m.addJoint(ry, pin.JointModelPX(), pin.SE3.Identity(), model.names[j] + "_fx")
-            parent = m.addJoint(px, pin.JointModelPZ(), pin.SE3.Identity(), model.names[j] + "_fz")
+            parent = ry
+            if k in split:
+                px = m.addJoint(ry, pin.JointModelPX(), pin.SE3.Identity(), model.names[j] + "_fx")
+                parent = m.addJoint(px, pin.JointModelPZ(), pin.SE3.Identity(), model.names[j] + "_fz")
+                self.cols.append([m.idx_vs[px], m.idx_vs[parent], m.idx_vs[ry]])
             m.appendBodyToJoint(parent, model.inertias[j], pin.SE3.Identity())
-            self.cols.append([m.idx_vs[px], m.idx_vs[parent], m.idx_vs[ry]])
+            neck.append(m.idx_vs[ry])
         self.model, self.nb, self.nn = m, nb, nn
         self.pool = pin.ModelPool(m, 1)
-        self.neck = np.array([c[2] for c in self.cols])  # the revolute coordinates
+        self.neck = np.array(neck)  # the revolute coordinates
         M0 = model.jointPlacements[nb + 1]
         self.t_lower = (float(M0.translation[0]), float(M0.translation[2]))
         self.th0_lower = float(np.arctan2(M0.rotation[0, 2], M0.rotation[0, 0]))
 
     def wrenches(self, qb, vb, ab, qn, vn, an) -> np.ndarray:
-        """(nn, n, 3): at each neck joint and sample, the lower body's (Fx, Fz, My) on the upper one."""
+        """(len(SPLIT), n, 3): at the split joints (SPLIT: C7-T1, OC; every joint, torso to head, for
+        None) and each sample, the lower body's (Fx, Fz, My) on the upper one."""
         n, nv = len(qb), self.model.nv
         Q, V, A = (np.zeros((nv, n), order="F") for _ in range(3))
         for X, b, x in ((Q, qb, qn), (V, vb, vn), (A, ab, an)):
@@ -341,6 +350,12 @@ class _LoadModel:
             X[self.neck] = x.T
         tau = pin.rneaInParallel(1, self.pool, Q, V, A).reshape(nv, n)
         return np.stack([tau[c].T for c in self.cols])
+
+
+class _AllLevelLoads(_LoadModel):
+    """_LoadModel with every neck joint split: the loads at all eight levels (validation.translation's)."""
+
+    SPLIT = None
 
 
 class _FullLoads:
@@ -376,6 +391,10 @@ def _per_model(cls, hn):
 
 def _load_model(hn) -> _LoadModel:
     return _per_model(_LoadModel, hn)
+
+
+def _all_level_loads(hn) -> _AllLevelLoads:
+    return _per_model(_AllLevelLoads, hn)
 
 
 def _planar(hn) -> _Planar:
@@ -516,7 +535,7 @@ class _Evaluation:
             g = lm.forces(self.q, self.v, np.hstack([self.ab, self.af]))[:, lm.nb:]
             L = lm.levels
             fx, fz = rotate_y(-self.qn, g[:, L[:, 0]], g[:, L[:, 1]])
-            f = np.stack([fx, fz, g[:, L[:, 2]]], axis=-1).transpose(1, 0, 2)  # (8, n, 3)
+            f = np.stack([fx, fz, g[:, L[:, 2]]], axis=-1).transpose(1, 0, 2)[list(_LoadModel.SPLIT)]  # (2, n, 3)
             th0 = lm.th0_lower
             dx, dz = rotate_y(th0, self.dq[:, 0, 0], self.dq[:, 0, 1])  # the C7-T1 centre moved, T1 axes
             tx, tz = lm.t_lower[0] + dx, lm.t_lower[1] + dz
@@ -528,9 +547,9 @@ class _Evaluation:
         return {"upper": upper, "lower": lower, "t1": t1}
 
     def _contact_wrenches(self) -> np.ndarray:
-        """(8, n, 3): the head-chest contact's force on the head as each joint's section sees it, (Fx, Fz) in
-        the body above the joint's frame and My about the joint's centre: the part of the RNEA's wrench of the
-        motion that the chest, not the neck, supplies."""
+        """(2, n, 3): the head-chest contact's force on the head as the sections of the joints _LoadModel
+        splits (C7-T1, OC) see it, (Fx, Fz) in the body above the joint's frame and My about the joint's
+        centre: the part of the RNEA's wrench of the motion that the chest, not the neck, supplies."""
         c = self.contact
         pitch = self.qb[:, 2]
         fx, fz = rotate_y(pitch, c[:, 0] * c[:, 3], c[:, 0] * c[:, 4])  # the force, ground axes
@@ -539,11 +558,12 @@ class _Evaluation:
         pl = _planar(self.chain.hn)
         trans = None if self.irot is None else (self.dq, self.dv, None)
         kin = pl.kinematics(self.qb, self.vb, self.ab, self.qn, self.vn, None, trans)
-        out = np.empty((len(pl.th0), len(self.t), 3))
-        for k in range(len(pl.th0)):  # body k, above joint k: its origin is the joint's centre
+        out = np.empty((len(_LoadModel.SPLIT), len(self.t), 3))
+        # body k, above joint k (its origin the joint's centre), for the split joints
+        for i, k in enumerate(j % len(pl.th0) for j in _LoadModel.SPLIT):
             ox, oz = kin["o"][k][:, 0], kin["o"][k][:, 1]
             ux, uz = rotate_y(-kin["phi"][k], fx, fz)
-            out[k] = np.stack([ux, uz, (cz - oz) * fx - (cx - ox) * fz], axis=-1)
+            out[i] = np.stack([ux, uz, (cz - oz) * fx - (cx - ox) * fz], axis=-1)
         return out
 
     def _stage(self, name):

@@ -442,3 +442,20 @@ def test_transfer_refuses_bad_points_and_missing_channels(frontal_run):
             transfer_t1_load(ch, bad)
     with pytest.raises(ChannelError, match="11THSPT100T1MOY0"):
         transfer_t1_load({k: v for k, v in ch.items() if k != T1_LOAD["MOY"]}, (0.0, 0.01))
+
+
+def test_the_two_joint_load_model_equals_the_all_level_one_at_its_joints(frontal_run, hn):
+    """The channels' load model splits only C7-T1 and OC into planar joints (the levels the channels load);
+    the translation study's splits all eight. Pinocchio's RNEA on each gives the same wrench at those two
+    joints (the joints between carry no extra mass or motion), to round-off."""
+    from hn_pin import channels as chn
+    chain, traj, _ = frontal_run
+    k = slice(None, None, 25)
+    t, qn, vn = traj.t[k], traj.q[k], traj.v[k]
+    an = np.random.default_rng(2).standard_normal(qn.shape) * 50.0  # any accelerations: RNEA is exact for all
+    qb, vb, ab = chain.base.sample(t)                               # a pitched, accelerating T1
+    two = chn._load_model(hn).wrenches(qb, vb, ab, qn, vn, an)
+    every = chn._all_level_loads(hn).wrenches(qb, vb, ab, qn, vn, an)
+    assert two.shape == (2, t.size, 3) and every.shape == (len(NECK_JOINTS), t.size, 3)
+    scale = np.max(np.abs(every[[0, -1]]), axis=(1, 2), keepdims=True)
+    np.testing.assert_allclose(two, every[[0, -1]], rtol=0, atol=1e-11 * scale.max())

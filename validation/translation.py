@@ -6,7 +6,7 @@ The rigid rotational model (hn-pin's default) is run through :mod:`hn_pin.runner
 (volunteer set) and Stemper 2004 rear impact 2.6 m/s (cadaver set), exactly as pipelines.frontal and
 pipelines.cadaver run them. For every intervertebral joint the force the upper body exerts on the lower one
 (hn-pin's neck-load convention: Fz > 0 tension, Fx > 0 the upper body drives the lower one anteriorly) is
-taken from Pinocchio's RNEA on the planar-joint load model of :mod:`hn_pin.channels` (``_LoadModel``, the
+taken from Pinocchio's RNEA on the planar-joint load model of :mod:`hn_pin.channels` (``_AllLevelLoads``, the
 same computation as the neck-load channels) and expressed in the *joint frame of the lower body*: the frame
 fixed to the lower body at the joint centre whose axes are the upper body's at q = 0 (the disc frame; x
 shear, z axial).
@@ -139,7 +139,7 @@ def loads_at(hn: HeadNeck, qb, vb, ab, qn, vn, an) -> np.ndarray:
     lower body's joint frame, at the states given (base qb, vb, ab (n, 3); neck qn, vn, an (n, 8)):
     Pinocchio's RNEA on hn_pin.channels' planar-joint load model gives the lower body's force on the upper
     one in the upper body's axes; negated and turned by the joint angle."""
-    f = chn._load_model(hn).wrenches(qb, vb, ab, qn, vn, an)  # (8, n, 3): lower on upper, upper body's axes
+    f = chn._all_level_loads(hn).wrenches(qb, vb, ab, qn, vn, an)  # (8, n, 3): lower on upper, upper body's axes
     fx, fz = rotate_y(np.asarray(qn, float).T, -f[:, :, 0], -f[:, :, 1])
     return np.stack([fx.T, fz.T], axis=-1)
 
