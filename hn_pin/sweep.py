@@ -38,7 +38,6 @@ that knows how a case is driven and scored.
 """
 from __future__ import annotations
 
-import copy
 import functools
 import itertools
 import math
@@ -337,10 +336,20 @@ def morris_problem(spec: Spec) -> dict:
     return {"num_vars": len(spec.parameters), "names": list(spec.parameters), "bounds": [[0.0, 1.0]] * len(spec.parameters)}
 
 
+def _copy_doc(node):
+    """A copy of a parsed TOML document: its tables and arrays copied, its leaves (str, numbers, bool, dates:
+    immutable) shared. copy.deepcopy's memo and dispatch made it a few ms of every sweep run."""
+    if isinstance(node, dict):
+        return {k: _copy_doc(v) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_copy_doc(v) for v in node]
+    return node
+
+
 def variant_passive(spec_path, params, doc, springs_doc, point: dict):
     """The parameter set of one point: copies of the documents with the point's values, built by
     passive_from_doc (its checks apply: a refused value raises its ParamError)."""
-    doc, springs_doc = copy.deepcopy(doc), copy.deepcopy(springs_doc)
+    doc, springs_doc = _copy_doc(doc), _copy_doc(springs_doc)
     for key, value in point.items():
         node, leaf, _ = _locate(key, doc, springs_doc, spec_path, Path(params))
         if isinstance(node[leaf], dict):
