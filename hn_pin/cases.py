@@ -451,6 +451,8 @@ def contact_by_default(subject: str, subjects) -> bool:
     if isinstance(subjects, str) and subjects.strip():
         return ISOLATED.search(subjects) is None
     return CONTACT_BY_SUBJECT[subject]
+
+
 CHANNEL_KEYS = ("inputs", "responses")
 INPUT_KEYS = ("x", "z", "pitch", "frame", "cfc", "after_end")
 AXIS_KEYS = ("channel", "quantity")
