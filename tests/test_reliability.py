@@ -317,6 +317,20 @@ def previous_run(folder: Path) -> Path:
     return folder
 
 
+def _arrived(hio, limit: float = 10.0) -> None:
+    """Wait until a SIGTERM this process sent itself has arrived: pending (blocked in this thread) or recorded
+    by the handler (taken by another thread, whose handler the main thread then runs). os.kill only sends it:
+    delivery to another thread needs that thread scheduled, which on a busy machine can come after the
+    commit's last check (a fresh clone's run failed once so)."""
+    import time
+    end = time.monotonic() + limit
+    while time.monotonic() < end:
+        if hio.signalled() is not None or signal.SIGTERM in signal.sigpending():
+            return
+        time.sleep(0.001)
+    raise AssertionError(f"the SIGTERM sent to this process did not arrive within {limit} s")
+
+
 @pytest.mark.parametrize("other_thread", [False, True])
 def test_a_signal_during_the_commit_cancels_it(tmp_path, monkeypatch, other_thread):
     """A SIGTERM arriving between moving the old folder aside and renaming the new one in is held back
@@ -335,6 +349,7 @@ def test_a_signal_during_the_commit_cancels_it(tmp_path, monkeypatch, other_thre
         real_rename(a, b)
         if str(b).endswith(".old"):
             os.kill(os.getpid(), signal.SIGTERM)      # blocked: delivered only if the commit lets it through
+            _arrived(hio)                             # it arrives within the window, as the test means
 
     monkeypatch.setattr(hio.os, "rename", rename)
     try:
