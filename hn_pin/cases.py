@@ -447,7 +447,9 @@ def contact_by_default(subject: str, subjects) -> bool:
     """[case] chin_chest_contact's default: off for an isolated head-neck specimen (a [case] subjects text
     matching :data:`ISOLATED`), on for any other described subject (volunteers, and whole-body PMHS: a PMHS
     frontal sled test has a chest for the chin to meet), and by subject (:data:`CONTACT_BY_SUBJECT`) where
-    the case does not describe its subjects."""
+    the case does not describe its subjects (a text, or a list of texts read together)."""
+    if isinstance(subjects, list) and all(isinstance(x, str) for x in subjects):
+        subjects = "; ".join(subjects)
     if isinstance(subjects, str) and subjects.strip():
         return ISOLATED.search(subjects) is None
     return CONTACT_BY_SUBJECT[subject]

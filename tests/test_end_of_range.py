@@ -205,6 +205,8 @@ def test_the_contact_default_follows_the_case_subjects(tmp_path, data_dir):
     assert contact_by_default("pmhs", "8 whole-body PMHS, seated and belted on a sled") is True
     assert contact_by_default("pmhs", "isolated head\u2013neck complexes") is False
     assert contact_by_default("pmhs", None) is False and contact_by_default("volunteer", "") is True
+    assert contact_by_default("pmhs", ["5 PMHS", "isolated head-neck complexes"]) is False
+    assert contact_by_default("pmhs", ["5 whole-body PMHS"]) is True
     folder = tmp_path / "pmhs"
     shutil.copytree(data_dir / "stemper-2004-rear-2.6", folder)
     toml = (folder / "case.toml").read_text()
