@@ -37,10 +37,6 @@ def _check(t, values: dict, source: str) -> np.ndarray:
     return t
 
 
-def _linear_pp(t, y) -> Piecewise:
-    return linear(t, y)
-
-
 def from_position(t, y, source: str = "position", name: str = "y") -> Piecewise:
     """A quintic interpolating spline through sampled positions (m or rad); needs at least 6 samples."""
     t = _check(t, {name: y}, source)
@@ -54,7 +50,7 @@ def from_acceleration(t, a, y0: float = 0.0, v0: float = 0.0, source: str = "acc
     """Position history from sampled accelerations joined linearly and integrated exactly twice from the
     initial position y0 and velocity v0."""
     t = _check(t, {name: a}, source)
-    return _integrate(_integrate(_linear_pp(t, np.asarray(a, float)), v0), y0)
+    return _integrate(_integrate(linear(t, np.asarray(a, float)), v0), y0)
 
 
 def _integrate(pp: Piecewise, y0: float) -> Piecewise:
@@ -99,7 +95,7 @@ class BaseMotion:
     def still(cls, pitch: float = 0.0, t_end: float = 1.0) -> "BaseMotion":
         """T1 held at the origin with a constant pitch (rad) from 0 to t_end (s)."""
         t = np.array([0.0, t_end])
-        return cls(_linear_pp(t, [0, 0]), _linear_pp(t, [0, 0]), _linear_pp(t, [pitch, pitch]), "T1 at rest")
+        return cls(linear(t, [0, 0]), linear(t, [0, 0]), linear(t, [pitch, pitch]), "T1 at rest")
 
     @classmethod
     def along_line(cls, t, a, incline: float = 0.0, pitch: float = 0.0,
@@ -130,12 +126,12 @@ class BaseMotion:
         for name, v in dict(x0=x0, z0=z0, pitch0=pitch0, vx0=vx0, vz0=vz0, omega0=omega0).items():
             if not np.isfinite(v):
                 raise MotionError(f"{source}: initial condition {name} = {v} is not finite")
-        alpha_pp = _linear_pp(t, np.asarray(alpha, float))
+        alpha_pp = linear(t, np.asarray(alpha, float))
         pitch = _integrate(_integrate(alpha_pp, omega0), pitch0)
         ax, az = np.asarray(ax, float), np.asarray(az, float)
         if frame == "t1":
             p = pitch(t)
             ax, az = rotate_y(p, ax, az)
-        x = _integrate(_integrate(_linear_pp(t, ax), vx0), x0)
-        z = _integrate(_integrate(_linear_pp(t, az), vz0), z0)
+        x = _integrate(_integrate(linear(t, ax), vx0), x0)
+        z = _integrate(_integrate(linear(t, az), vz0), z0)
         return cls(x, z, pitch, source=source)
