@@ -311,7 +311,12 @@ class _LoadModel:
     wrench Pinocchio's data.f holds). The joints between stay revolute: the channels load no other level,
     and each split joint adds two to the coordinates RNEA runs through."""
 
-    SPLIT = (0, -1)  #: the neck joints split, lowest and highest (None: every one): wrenches' rows, in order
+    SPLIT = (0, -1)  #: the neck joints split, lowest and highest (None: every one)
+
+    @classmethod
+    def split_joints(cls, nn: int) -> list[int]:
+        """The split joints' indices among nn neck joints, torso to head: the rows of :meth:`wrenches`."""
+        return list(range(nn)) if cls.SPLIT is None else sorted({k % nn for k in cls.SPLIT})
 
     def __init__(self, hn):
         model, nb, nn = hn.model, hn.nb, hn.nn
@@ -321,7 +326,7 @@ class _LoadModel:
         for j in range(1, nb + 1):
             parent = m.addJoint(parent, model.joints[j], model.jointPlacements[j], model.names[j])
             m.appendBodyToJoint(parent, model.inertias[j], pin.SE3.Identity())
-        split = set(range(nn)) if self.SPLIT is None else {k % nn for k in self.SPLIT}
+        split = self.split_joints(nn)
         self.cols, neck = [], []  # per split joint: the generalised-force indices of (Fx, Fz, My)
         for k in range(nn):
             j = nb + 1 + k
@@ -341,8 +346,8 @@ class _LoadModel:
         self.th0_lower = float(np.arctan2(M0.rotation[0, 2], M0.rotation[0, 0]))
 
     def wrenches(self, qb, vb, ab, qn, vn, an) -> np.ndarray:
-        """(len(SPLIT), n, 3): at the split joints (SPLIT: C7-T1, OC; every joint, torso to head, for
-        None) and each sample, the lower body's (Fx, Fz, My) on the upper one."""
+        """(len(split_joints), n, 3): at the split joints (C7-T1, OC; every joint for SPLIT None), torso to
+        head, and each sample, the lower body's (Fx, Fz, My) on the upper one."""
         n, nv = len(qb), self.model.nv
         Q, V, A = (np.zeros((nv, n), order="F") for _ in range(3))
         for X, b, x in ((Q, qb, qn), (V, vb, vn), (A, ab, an)):
@@ -535,7 +540,8 @@ class _Evaluation:
             g = lm.forces(self.q, self.v, np.hstack([self.ab, self.af]))[:, lm.nb:]
             L = lm.levels
             fx, fz = rotate_y(-self.qn, g[:, L[:, 0]], g[:, L[:, 1]])
-            f = np.stack([fx, fz, g[:, L[:, 2]]], axis=-1).transpose(1, 0, 2)[list(_LoadModel.SPLIT)]  # (2, n, 3)
+            f = np.stack([fx, fz, g[:, L[:, 2]]], axis=-1).transpose(1, 0, 2)  # (8, n, 3)
+            f = f[_LoadModel.split_joints(len(f))]  # the rows _LoadModel gives
             th0 = lm.th0_lower
             dx, dz = rotate_y(th0, self.dq[:, 0, 0], self.dq[:, 0, 1])  # the C7-T1 centre moved, T1 axes
             tx, tz = lm.t_lower[0] + dx, lm.t_lower[1] + dz
@@ -558,9 +564,9 @@ class _Evaluation:
         pl = _planar(self.chain.hn)
         trans = None if self.irot is None else (self.dq, self.dv, None)
         kin = pl.kinematics(self.qb, self.vb, self.ab, self.qn, self.vn, None, trans)
-        out = np.empty((len(_LoadModel.SPLIT), len(self.t), 3))
-        # body k, above joint k (its origin the joint's centre), for the split joints
-        for i, k in enumerate(j % len(pl.th0) for j in _LoadModel.SPLIT):
+        split = _LoadModel.split_joints(len(pl.th0))
+        out = np.empty((len(split), len(self.t), 3))
+        for i, k in enumerate(split):  # body k, above split joint k: its origin is the joint's centre
             ox, oz = kin["o"][k][:, 0], kin["o"][k][:, 1]
             ux, uz = rotate_y(-kin["phi"][k], fx, fz)
             out[i] = np.stack([ux, uz, (cz - oz) * fx - (cx - ox) * fz], axis=-1)
