@@ -26,8 +26,8 @@ import pinocchio as pin
 
 from . import pulses
 from .names import MUSCLE_MODE_BY_SUBJECT
-from .cases import (CONTACT_BY_SUBJECT, DEFAULT_CASE_ID, KIND_DEFAULTS, RELATIVE_TO_T1, Case, Corridor, Runs, Spec, _default_response, check_impact_velocity,
-                    resolve)
+from .cases import (CONTACT_BY_SUBJECT, DEFAULT_CASE_ID, KIND_DEFAULTS, RELATIVE_TO_T1, Case, Corridor, Runs, Spec,
+                    _default_response, check_impact_velocity, resolve)
 from .channels import CHANNELS, T1_LOAD, C, transfer_t1_load
 from .checks import time_in_run
 from .io import DataError

@@ -622,7 +622,8 @@ def _draw_prepared(d, traces, responses, title, n_posture, page, q_full) -> None
 
 def draw_outputs(d: Path, run, responses, title: str, n_posture: int, page, hn=None, q_full=None) -> None:
     """An output helper's work, for a run (or its :class:`Traces`, with q_full, the full model's q at each
-    sample, given): one plot per response (hn_pin.scores.plot_responses; none if responses is None), the posture strip of model hn (default: hn_pin.model.load_model()) and the playback page, page =
+    sample, given): one plot per response (hn_pin.scores.plot_responses; none if responses is None), the
+    posture strip of model hn (default: hn_pin.model.load_model()) and the playback page, page =
     (configurations, measured head path or None, title, overlays or None) as from display(); the muscle
     activations' plot of a run with muscles. Most response plots are drawn
     by a child forked from this process (:func:`alongside`: its imports are this one's) while this one
