@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq, least_squares
 
+from .io import write_text_atomic
 from .names import JOINT_LEVEL, NECK_JOINTS
 from .passive import PARAMS_DIR, SpringLaws, branch_rotation, load_springs
 
@@ -574,9 +575,9 @@ def write_all(data_dir, out_dir=PARAMS_DIR) -> dict:
     rows = read_data(data_dir)
     fitted, uniform = fit_all(rows)
     out_dir = Path(out_dir)
-    (out_dir / "springs_fitted.toml").write_text(spring_toml(
+    write_text_atomic(out_dir / "springs_fitted.toml", spring_toml(
         fitted, "Joint spring laws fitted per spinal level (law 'exp2', see README.md).", METHOD_FITTED))
-    (out_dir / "springs_uniform.toml").write_text(spring_toml(
+    write_text_atomic(out_dir / "springs_uniform.toml", spring_toml(
         {n: uniform for n in NECK_JOINTS}, "One spring law for every joint (law 'exp', see README.md).",
         METHOD_UNIFORM, note=UNIFORM_NOTE))
     oc2 = {f: oc2_comparison(load_springs(out_dir / f), rows) for f in ("springs_fitted.toml", "springs_uniform.toml")}
@@ -585,7 +586,8 @@ def write_all(data_dir, out_dir=PARAMS_DIR) -> dict:
         text = _replace_block(readme.read_text(), "fit-table", fit_table(fitted | {"uniform (all)": uniform}))
         text = _replace_block(text, "oc2-table", oc2_table(oc2))
         text = _replace_block(text, "extrapolation-table", extrapolation_check(rows, fitted))
-        readme.write_text(_replace_block(text, "range-table", range_table(load_springs(out_dir / "springs_fitted.toml"), rows)))
+        write_text_atomic(readme, _replace_block(text, "range-table",
+                                                 range_table(load_springs(out_dir / "springs_fitted.toml"), rows)))
     return dict(fitted=fitted, uniform=uniform, oc2=oc2)
 
 
@@ -599,6 +601,9 @@ def main(argv=None) -> int:
         ap.error("no data directory: pass --data DIR or set HN_PIN_DATA")
     if not (Path(args.data) / "cervical-flexibility").is_dir():
         ap.error(f"{args.data}: no cervical-flexibility/ folder")
+    if not Path(args.out).is_dir():
+        ap.error(f"--out {args.out}: no such folder (expected the folder to write springs_fitted.toml and "
+                 "springs_uniform.toml into)")
     res = write_all(args.data, args.out)
     print(fit_table(res["fitted"] | {"uniform (all)": res["uniform"]}))
     print()

@@ -329,3 +329,22 @@ def test_upper_cervical_series_against_nightingale_oc2(rows):
         inside = (series >= np.minimum(*band)) & (series <= np.maximum(*band))
         if mode == "flex":
             assert inside.all(), series  # flexion lies within Nightingale's corridor at every moment
+
+
+@needs_data
+def test_the_refit_command_runs_and_a_missing_out_folder_is_one_line(tmp_path):
+    """`python -m hn_pin.fit_springs --out DIR` (README) writes both files into DIR; a DIR that does not
+    exist is one line naming it, exit 2, not a traceback after the fit."""
+    import os
+    import subprocess
+    import sys
+    env = {**os.environ, "HN_PIN_DATA": str(DATA)}
+    ok = subprocess.run([sys.executable, "-m", "hn_pin.fit_springs", "--out", str(tmp_path)], cwd=tmp_path,
+                        env=env, capture_output=True, text=True, timeout=600)
+    assert ok.returncode == 0, ok.stderr
+    assert load_springs(tmp_path / "springs_fitted.toml").joint_names == NECK_JOINTS
+    bad = subprocess.run([sys.executable, "-m", "hn_pin.fit_springs", "--out", str(tmp_path / "nowhere")],
+                         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert bad.returncode == 2 and "--out" in bad.stderr and "nowhere" in bad.stderr
+    last = bad.stderr.strip().splitlines()[-1]
+    assert "Traceback" not in bad.stderr and last.startswith("python -m hn_pin.fit_springs: error: --out ")
