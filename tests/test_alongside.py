@@ -18,6 +18,14 @@ def forking():
         pytest.skip("other threads run in this test process: the helpers do not fork here")
 
 
+def _forked(h) -> None:
+    """Skip, as the fixture does, if the Helper did not fork after all: fork_safe() is read again when it starts,
+    and a thread that some earlier test left ending can turn it false in between (a fresh clone's make test
+    saw that once)."""
+    if h.pid is None:
+        pytest.skip("another thread ran when the helper started: it did not fork here")
+
+
 def test_child_work_is_done_when_the_block_ends(forking, tmp_path):
     def draw():
         time.sleep(0.2)
@@ -72,6 +80,7 @@ def test_helper_gets_ready_at_once_and_works_on_what_is_submitted(forking, tmp_p
     def work(a, b):
         (tmp_path / "work.txt").write_text(f"{a}+{b}")
     with Helper(ready, work) as h:
+        _forked(h)
         # ready() runs before anything is submitted. The deadline only bounds a hang: a loaded machine may
         # take seconds to schedule the child, and the test is about order, not speed.
         f, deadline = tmp_path / "ready.txt", time.monotonic() + 120
@@ -93,6 +102,7 @@ def test_helper_error_is_raised_by_done(forking, tmp_path, where):
         raise DataError(f"failed in {where}", path=tmp_path / "f.csv")
     ok = lambda *_: None  # noqa: E731
     with Helper(fail if where == "ready" else ok, fail if where == "work" else ok) as h:
+        _forked(h)
         h.submit(1)
         with pytest.raises(DataError, match=f"failed in {where}"):
             with h.done():
