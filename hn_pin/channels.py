@@ -657,7 +657,9 @@ def _muscle_channels(chain, traj) -> dict:
     act = getattr(traj, "act", None)
     if act is None:
         raise ChannelError("the run has muscles but its trajectory carries no activations (Trajectory.act)")
-    st = chain.forces.muscle_states(traj.q, traj.v, act)
+    st = getattr(traj, "muscle_state", None)
+    if st is None:
+        st = chain.forces.muscle_states(traj.q, traj.v, act)
     rest = np.asarray(mus.rest_length, float)
     cols = {0: st[:, :, 0], 1: st[:, :, 1] / rest - 1.0, 2: np.asarray(act, float)}
     codes = list(muscle_codes(mus.names()))

@@ -54,6 +54,10 @@ class Trajectory:
     a: np.ndarray | None = None
     #: (n, nm): the muscles' activations at the samples (hn_pin.muscles; None without muscles)
     act: np.ndarray | None = None
+    #: (n, nm, 3): per sample and muscle the integrator's own evaluation of one muscle's tendon force (N),
+    #: fibre length (m) and velocity (m/s) (hn_pin.kernels.muscles_at at (q, v, act) of the sample; None where
+    #: the integrator did not record them: hn_pin.channels then computes them)
+    muscle_state: np.ndarray | None = None
 
 
 def _check_step(dt, t0, t_end, base):
@@ -162,6 +166,7 @@ def simulate(chain, q0, v0, t_end: float, dt: float = 1e-4, t0: float | None = N
     acc = np.empty((n // stride + 1, nn))
     nm = int(g.xi[K.XI_NM])
     act, oa = np.empty((n // stride + 1, nm)), int(g.xi[K.XI_OACT])
+    mst, om = np.empty((n // stride + 1, nm, 3)), int(g.xi[K.XI_OMOUT])  # stage 1 leaves them at om
     model, data, rnea, crba, derivatives = g.model, g.data, pin.rnea, pin.crba, pin.computeRNEADerivatives
     base, coef, prof, rt, vec, mat, q, v, a = (g.base, g.torque.coef, g.torque.prof, g.torque.rt, g.vec, g.mat,
                                                g.q, g.v, g.a)
@@ -184,6 +189,7 @@ def simulate(chain, q0, v0, t_end: float, dt: float = 1e-4, t0: float | None = N
         if i % stride == 0:
             acc[i // stride] = vec[K.AN, :nn]
             act[i // stride] = xf[oa:oa + nm]
+            mst[i // stride] = xf[om:om + 3 * nm].reshape(nm, 3)
         if jac:
             dq, dv, _ = derivatives(model, data, q, v, a)
             s = stage1_jacobian(dq, dv, i, nb, base, prof, vec, mat, q, v, a, dt, gh)
@@ -198,8 +204,9 @@ def simulate(chain, q0, v0, t_end: float, dt: float = 1e-4, t0: float | None = N
     if n % stride == 0:  # the last sample's accelerations
         acc[-1] = g.accel_at(n, y)
         act[-1] = xf[oa:oa + nm]
+        mst[-1] = xf[om:om + 3 * nm].reshape(nm, 3)
     return Trajectory(times[::stride].copy(), out[:, :nn].copy(), out[:, nn:].copy(), float(err[1]), acc,
-                      act if nm else None)
+                      act if nm else None, mst if nm else None)
 
 
 def _failure(status, chain, t, dt, y, err) -> Exception:

@@ -208,7 +208,7 @@ def simulate_run(base: BaseMotion, passive, t_end: float | None = None, dt: floa
         return Run(traj, ch, tau_tone, q0, settings, run_warnings(traj.t, traj.q, passive.springs), forces=forces)
     rot = np.asarray(hn_run.levels)[:, 2]
     rtraj = Trajectory(traj.t, traj.q[:, rot], traj.v[:, rot], traj.max_local_error,
-                       None if traj.a is None else traj.a[:, rot], traj.act)
+                       None if traj.a is None else traj.a[:, rot], traj.act, traj.muscle_state)
     tr = passive.translation
     settings["translation"] = {"shear_anterior_N_m": tr.anterior, "shear_posterior_N_m": tr.posterior,
                                "tension_N_m": tr.tension, "compression_N_m": tr.compression,

@@ -194,6 +194,22 @@ def test_batch_equals_single_runs_with_muscles(hn, muscle_set):
                                        atol=1e-9 * max(1.0, np.max(np.abs(run.channels[c]))))
 
 
+def test_the_integrators_muscle_states_are_the_muscles_at_its_samples(hn, muscle_set):
+    """The muscle states the integrator records at its output samples (stage 1's own evaluation) are
+    hn_pin.kernels.muscles_at recomputed at the samples' (q, v, activations), as the channels computed them
+    before."""
+    t = pulses.grid(0.12)
+    base = BaseMotion.along_line(t, pulses.half_sine(t, 0.02, -200.0, -12.0))
+    run = simulate_run(base, muscle_set, dt=1e-4, output_dt=5e-4, hn=hn, muscles="active")
+    st = run.traj.muscle_state
+    assert st is not None and st.shape == (len(run.traj.t), len(run.traj.act[0]), 3)
+    again = run.forces.muscle_states(run.traj.q, run.traj.v, run.traj.act)
+    for k in range(3):  # force (N), fibre length (m), fibre velocity (m/s): the same kernel on the same input
+        np.testing.assert_allclose(st[:, :, k], again[:, :, k], rtol=0,
+                                   atol=1e-12 * max(1.0, np.max(np.abs(again[:, :, k]))))
+    assert np.ptp(st[:, :, 0]) > 1.0  # the forces do change over the run
+
+
 @pytest.mark.parametrize("edit, message", [
     (("k_angle = { value = 2.0,", "k_angle = { value = -2.0,"), r"\[muscles\] k_angle: value -2.0 must be within"),
     (('unit = "1/rad"', 'unit = "1/deg"'), r"\[muscles\] k_angle: unit '1/deg' but expected '1/rad'"),
