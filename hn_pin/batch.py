@@ -120,8 +120,9 @@ def simulate_batch(bases, passives, *, codes: Sequence[str], t_end: float | None
                    muscles: str = "active") -> BatchResult:
     """N runs in lockstep; `bases` a BaseMotion or a sequence, `passives` a PassiveJoints or a sequence,
     broadcast to N runs (equal lengths, or one of them a single item). codes: the channel codes to return
-    (keys of channels.CHANNELS). t_end (s): default the bases' common end. dt, output_dt (s), tone and
-    initial, contact, muscles as in simulation.simulate_run. threads: for Pinocchio's parallel RNEA (default: the CPUs).
+    (keys of channels.CHANNELS, or muscle channels of the sets' muscles: channels.muscle_codes). t_end (s):
+    default the bases' common end. dt, output_dt (s), tone and initial, contact, muscles as in
+    simulation.simulate_run. threads: for Pinocchio's parallel RNEA (default: the CPUs).
 
     Raises BatchError (a UserError) for arguments that cannot be run together; a run that fails on its
     own gets its message in `errors` instead."""
@@ -135,10 +136,11 @@ def simulate_batch(bases, passives, *, codes: Sequence[str], t_end: float | None
     if isinstance(codes, str):
         raise BatchError(f"simulate_batch: codes must be a sequence of channel codes, got the string {codes!r}")
     codes = list(codes)
-    unknown = [c for c in codes if c not in chn.CHANNELS]
+    unknown = [c for c in codes if not _known(c)]
     if unknown:
         raise BatchError(f"simulate_batch: unknown channel code {unknown[0]!r}; expected codes of "
-                         f"hn_pin.channels.CHANNELS, e.g. {next(iter(chn.CHANNELS))!r}")
+                         f"hn_pin.channels.CHANNELS, e.g. {next(iter(chn.CHANNELS))!r}, or of a muscle "
+                         "(hn_pin.channels.muscle_codes)")
     if initial not in ("neutral", "passive"):
         raise BatchError(f"simulate_batch: initial posture {initial!r}; expected 'neutral' or 'passive'")
     if tone and initial == "passive":
@@ -177,6 +179,14 @@ def simulate_batch(bases, passives, *, codes: Sequence[str], t_end: float | None
     base_samples = tuple(np.stack([s[k] for s in samples], axis=1) for k in range(3))  # (n_t, n_bases, 3)
     where = {id(b): k for k, b in enumerate(distinct)}
     live = [r for r in range(N) if errors[r] is None]
+    for r in live:
+        mus = chains[r].forces.muscles
+        have = chn.muscle_codes(mus.names()) if mus is not None else {}
+        lack = [c for c in codes if c[2:6] == "MUSC" and c not in have]
+        if lack:
+            has = f"{len(have) // len(chn.MUSCLE_QUANTITIES)} muscles" if have else "no muscles"
+            raise BatchError(f"simulate_batch: channel {lack[0]!r} ({chn.describe(lack[0])[0]}) is not one of run "
+                             f"{r}'s muscles (its set has {has})")
     seconds = {"setup": time.perf_counter() - clock}
     clock = time.perf_counter()
     out = np.full((N, n_out, 2 * hn.nn), np.nan)
@@ -204,6 +214,15 @@ def simulate_batch(bases, passives, *, codes: Sequence[str], t_end: float | None
     seconds["channels"] = time.perf_counter() - clock
     tones = np.array([c.tone if c is not None else np.full(hn.nn, np.nan) for c in chains])
     return BatchResult(t_out, channels, errors, q[..., rot], tones[:, rot], seconds)
+
+
+def _known(code) -> bool:
+    """Whether `code` is a channel of hn_pin.channels.CHANNELS or a muscle's (hn_pin.channels.describe)."""
+    try:
+        chn.describe(code)
+    except chn.ChannelError:
+        return False
+    return True
 
 
 def _lockstep(hn, chains, bases, where, base_samples, times, dt, stride, y0, live, errors, out, acc, acts,

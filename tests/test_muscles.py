@@ -210,6 +210,28 @@ def test_the_integrators_muscle_states_are_the_muscles_at_its_samples(hn, muscle
     assert np.ptp(st[:, :, 0]) > 1.0  # the forces do change over the run
 
 
+def test_the_batch_gives_muscle_channels_as_single_runs_do(hn, muscle_set):
+    """Muscle channels (force, strain, activation) from the batch engine equal a single run's; a muscle
+    channel asked of a set without muscles is one BatchError naming the channel."""
+    from hn_pin.batch import BatchError, simulate_batch
+    from hn_pin.channels import muscle_codes
+    from hn_pin.passive import DEFAULT_VOLUNTEER
+
+    t = pulses.grid(0.1)
+    base = BaseMotion.along_line(t, pulses.half_sine(t, 0.02, -200.0, -12.0))
+    run = simulate_run(base, muscle_set, dt=1e-4, output_dt=5e-4, hn=hn, muscles="active")
+    codes = list(muscle_codes(run.forces.muscles.names()))[::23]
+    assert {c[12:14] for c in codes} == {"FO", "ST", "00"}  # force, strain and activation channels
+    res = simulate_batch(base, [muscle_set], codes=codes, dt=1e-4, output_dt=5e-4, muscles="active", hn=hn,
+                         threads=1)
+    assert res.errors[0] is None
+    for c in codes:
+        np.testing.assert_allclose(res.channels[c][0], run.channels[c], rtol=0,
+                                   atol=1e-9 * max(1.0, np.max(np.abs(run.channels[c]))))
+    with pytest.raises(BatchError, match=f"channel '{codes[0]}' .* is not one of run 0's muscles .*no muscles"):
+        simulate_batch(base, [load_passive(DEFAULT_VOLUNTEER)], codes=codes[:1], dt=1e-4, hn=hn, threads=1)
+
+
 @pytest.mark.parametrize("edit, message", [
     (("k_angle = { value = 2.0,", "k_angle = { value = -2.0,"), r"\[muscles\] k_angle: value -2.0 must be within"),
     (('unit = "1/rad"', 'unit = "1/deg"'), r"\[muscles\] k_angle: unit '1/deg' but expected '1/rad'"),
