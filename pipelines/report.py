@@ -264,6 +264,8 @@ def main(argv=None) -> int:
         check_report(args)
         root = data_root(args.data)
         with output(args) as d:
+            print(f"report: the runs are written into {d} and it becomes {args.out} when all have run "
+                  "(so the runs' own lines name it)", flush=True)
             results = run_all(d, str(root) if root else None)
             try:   # a report inside --out is written into the new folder, so it appears with the runs
                 report = d / args.report.resolve().relative_to(args.out.resolve())
