@@ -19,14 +19,13 @@ partner that is missing or not mutual: ParamError naming the file, the section a
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
 
 from .names import BODIES
-from .params import ParamError, check_keys, field, load_toml, quantity, quantity_value
+from .params import ParamError, check_keys, field, load_toml, loads_toml, quantity, quantity_value
 from .resources import path as _resource
 
 __all__ = ["ActiveForceLength", "ForceVelocity", "FiberForceLength", "MuscleDefaults", "Landmark", "MuscleData",
@@ -182,11 +181,7 @@ def load_muscles(path: Path | str | None = None) -> MuscleData:
 
 def loads_muscles(text: str, name: str = "<muscle file>") -> MuscleData:
     """As load_muscles, from the file's text (`name` names it in errors)."""
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ParamError(f"{name}: malformed TOML: {e}") from None
-    return _parse(raw, Path(name))
+    return _parse(loads_toml(text, name, what="muscle file"), Path(name))
 
 
 # ---------------------------------------------------------------- checks

@@ -15,7 +15,7 @@ from pathlib import Path
 from .errors import UserError
 
 __all__ = ["FILE_KEYS", "QUANTITY_FIELDS", "UNITS", "ParamError", "absolute_files", "check_keys",
-           "check_lower_bounds", "field", "load_toml", "quantity", "quantity_value"]
+           "check_lower_bounds", "field", "load_toml", "loads_toml", "quantity", "quantity_value"]
 
 UNITS = ("N.m", "rad", "1/rad", "N.m/rad", "N.m.s/rad", "s")
 #: The fields of a quantity table.
@@ -48,12 +48,20 @@ def load_toml(path: str | Path, error=None, what: str = "parameter file") -> dic
         line = raw.count(b"\n", 0, e.start) + 1
         raise error(path, f"line {line}: byte 0x{raw[e.start]:02x} is not UTF-8 text (expected a TOML file in "
                           "UTF-8; re-save it as UTF-8)") from None
+    return loads_toml(text, path, error, what)
+
+
+def loads_toml(text: str, name, error=None, what: str = "parameter file") -> dict:
+    """load_toml's parsing of a file's text (`name` names it in errors; `error` as load_toml's)."""
+    if error is None:
+        def error(p, message):
+            return ParamError(f"{p}: {message}")
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise error(path, f"malformed TOML: {e}") from None
+        raise error(name, f"malformed TOML: {e}") from None
     except RecursionError:
-        raise error(path, "malformed TOML: arrays or tables nested too deeply to read (expected a "
+        raise error(name, "malformed TOML: arrays or tables nested too deeply to read (expected a "
                           f"{what} of a few levels)") from None
 
 

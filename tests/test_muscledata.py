@@ -126,6 +126,10 @@ def test_loads_from_text_names_the_given_name():
         loads_muscles(sub(r'^side = "right"', 'side = "centre"'), "here.toml")
     md = loads_muscles(TEXT, "copy.toml")
     assert md.n == 72 and str(md.path) == "copy.toml"
+    # as the file reader does (hn_pin.params.loads_toml): nesting too deep for tomllib is one ParamError,
+    # not a RecursionError
+    with pytest.raises(ParamError, match=r"^deep\.toml: malformed TOML: arrays or tables nested too deeply"):
+        loads_muscles("a = " + "[" * 100_000, "deep.toml")
 
 
 def test_every_quantity_carries_a_source_naming_where_it_comes_from():
