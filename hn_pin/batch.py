@@ -184,7 +184,7 @@ def simulate_batch(bases, passives, *, codes: Sequence[str], t_end: float | None
         have = chn.muscle_codes(mus.names()) if mus is not None else {}
         lack = [c for c in codes if c[2:6] == "MUSC" and c not in have]
         if lack:
-            has = f"{len(have) // len(chn.MUSCLE_QUANTITIES)} muscles" if have else "no muscles"
+            has = f"{len(mus.names())} muscles" if mus is not None else "no muscles"
             raise BatchError(f"simulate_batch: channel {lack[0]!r} ({chn.describe(lack[0])[0]}) is not one of run "
                              f"{r}'s muscles (its set has {has})")
     seconds = {"setup": time.perf_counter() - clock}

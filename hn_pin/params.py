@@ -26,6 +26,11 @@ class ParamError(UserError):
     """A parameter file is malformed, incomplete or in the wrong units. The message names the file and field."""
 
 
+def _param_error(path, message) -> ParamError:
+    """load_toml's and loads_toml's default error: ParamError "PATH: message"."""
+    return ParamError(f"{path}: {message}")
+
+
 def load_toml(path: str | Path, error=None, what: str = "parameter file") -> dict:
     """Read a TOML file (UTF-8) and record it as an input of the run (hn_pin.io.note_input). A missing or
     unreadable file, text that is not UTF-8, a syntax error (tomllib's message carries "(at line L, column
@@ -33,9 +38,7 @@ def load_toml(path: str | Path, error=None, what: str = "parameter file") -> dic
     naming the file, and the line where it applies. The one TOML reader of hn-pin's inputs."""
     from .io import note_input
     path = Path(path)
-    if error is None:
-        def error(p, message):
-            return ParamError(f"{p}: {message}")
+    error = error or _param_error
     note_input(path)
     try:
         with open(path, "rb") as f:
@@ -53,9 +56,7 @@ def load_toml(path: str | Path, error=None, what: str = "parameter file") -> dic
 
 def loads_toml(text: str, name, error=None, what: str = "parameter file") -> dict:
     """load_toml's parsing of a file's text (`name` names it in errors; `error` as load_toml's)."""
-    if error is None:
-        def error(p, message):
-            return ParamError(f"{p}: {message}")
+    error = error or _param_error
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
