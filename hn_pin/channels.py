@@ -458,15 +458,15 @@ class _Evaluation:
 
     @cached_property
     def contact(self) -> np.ndarray:
-        """(n, 10) the head-chest contact at every sample (hn_pin.kernels.contact_state: force, penetration,
-        its rate, the normal (x, z) and the chin centre (x, z) in the T1 frame, ...); zeros without one."""
+        """(n, 10) the head-chest contact at every sample (hn_pin.forces.Forces.contact_states: the total force's
+        magnitude and direction (x, z), each segment's penetration and force, the chin centre (x, z), in the T1
+        frame); zeros without one."""
         chain = self.chain
         return chain.forces.contact_states(self.q[:, chain.nb:], self.v[:, chain.nb:])
 
     @property
     def contact_energy(self) -> np.ndarray:
-        c = self.chain.forces.contact
-        return np.zeros(len(self.t)) if c is None else c.energy(self.contact[:, 1])
+        return self.chain.forces.contact_energy(self.q[:, self.chain.nb:], self.contact)
 
     @cached_property
     def an(self) -> np.ndarray:

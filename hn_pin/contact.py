@@ -2,10 +2,14 @@
 
 Geometry (the model's landmarks, urdf/hn50m.toml [landmarks], frames of the URDF): a sphere of radius
 ``chin_radius`` centred at the head's frame ``chin`` (the bone of the chin; the radius adds the symphysis and
-the soft tissue in front of it), and the chest surface, the segment from T1's frame ``sternum_top`` (the skin
-over the jugular notch) down to ``sternum_bottom`` (over the upper sternum), in the sagittal plane. With C the
-chin's centre and P the point of the segment nearest to it, both in the T1 frame, the penetration is
-delta = chin_radius - |C - P| and the normal n = (C - P) / |C - P| points from the chest to the chin.
+the soft tissue in front of it), and the surface it meets on T1, two segments in the sagittal plane: the
+chest, from T1's frame ``sternum_top`` (the skin over the jugular notch) down to ``sternum_bottom`` (over the
+upper sternum), and the front of the neck's root, from ``sternum_top`` up to ``neck_front`` (without it a chin
+that comes down onto the notch from above slips over the chest's top end into the neck). With C the chin's
+centre and P the point of a segment nearest to it, both in the T1 frame, that segment's penetration is
+delta = chin_radius - |C - P| and its normal n = (C - P) / |C - P| points from the surface to the chin. Each
+segment is its own element of the law below, and their forces add: where the chin sits in the notch between
+them, both push (the notch is concave), and the force stays continuous wherever the chin moves.
 
 Law (Hunt K.H., Crossley F.R.E. 1975, J Appl Mech 42:440: a Hertzian spring with a damping that vanishes
 with the penetration, so the force is continuous at first contact and never pulls):
@@ -20,7 +24,7 @@ compressed flat and the mandible bears on the manubrium through what is left of 
 p > 1 the force is C1 through delta = s. The force acts on the head along n through C (so its moment about
 any joint is that of the force at the contact point); its generalised forces are J_C^T F n, and the chest's
 reaction goes to T1, whose motion is prescribed. The conservative part stores
-(k delta^(p + 1) + k_b <delta - s>^(p + 1)) / (p + 1) (J). Units SI.
+(k delta^(p + 1) + k_b <delta - s>^(p + 1)) / (p + 1) (J) per segment. Units SI.
 
 Whether the element acts is the case's choice (``[case] chin_chest_contact``: on for whole-body subjects, off
 for isolated head-neck specimens, by default from the case's subjects: hn_pin.cases.contact_by_default,

@@ -25,7 +25,7 @@ import numpy as np
 
 from . import kernels as K
 from .errors import UserError
-from .model import HeadNeck
+from .model import LANDMARKS as CONTACT_FRAMES, HeadNeck
 from .contact import load_contact_file
 from .passive import PARAMS_DIR, PassiveJoints, SpringLaws, branch_energy, branch_moment
 from .translation import model_for
@@ -173,10 +173,10 @@ class Forces:
         law = None
         if contact:
             law = getattr(passive, "contact", None) or default_contact()
-            missing = [f for f in ("chin", "sternum_top", "sternum_bottom") if f not in hn.frames]
+            missing = [f for f in CONTACT_FRAMES if f not in hn.frames]
             if missing:
-                raise ForceError(f"{hn.urdf}: the head-chest contact needs the frames chin, sternum_top, "
-                                 f"sternum_bottom (urdf/hn50m.toml [landmarks]); missing: {', '.join(missing)}")
+                raise ForceError(f"{hn.urdf}: the head-chest contact needs the frames {', '.join(CONTACT_FRAMES)} "
+                                 f"(urdf/hn50m.toml [landmarks]); missing: {', '.join(missing)}")
         mus = None
         control = getattr(passive, "muscles", None)
         if control is not None and muscles != "none":
@@ -277,16 +277,16 @@ class Forces:
         if self.contact is not None:
             xi[K.XI_CONTACT] = 1
             xi[K.XI_OCON] = len(xf)
-            fr = {n: model.frames[self.hn.frames[n]] for n in ("chin", "sternum_top", "sternum_bottom")}
+            fr = {n: model.frames[self.hn.frames[n]] for n in CONTACT_FRAMES}
             if fr["chin"].parentJoint != model.njoints - 1:
                 raise ForceError("frame chin is not on the head; the contact's chin must be")
-            for n in ("sternum_top", "sternum_bottom"):
+            for n in CONTACT_FRAMES[1:]:
                 if fr[n].parentJoint != nb:
-                    raise ForceError(f"frame {n} is not on T1; the contact's chest must be")
+                    raise ForceError(f"frame {n} is not on T1; the contact's chest and neck front must be")
             pts = {n: _planar(f.placement, f"frame {n}'s placement")[:2] for n, f in fr.items()}
             c = self.contact
-            xf += [*pts["chin"], c.chin_radius, *pts["sternum_top"], *pts["sternum_bottom"], c.stiffness,
-                   c.exponent, c.damping, c.tissue_thickness, c.bone_stiffness]
+            xf += [*pts["chin"], c.chin_radius, *pts["sternum_bottom"], *pts["sternum_top"], *pts["neck_front"],
+                   c.stiffness, c.exponent, c.damping, c.tissue_thickness, c.bone_stiffness]
         tail = []
         if self.muscles is not None:
             from .muscles import body_frames
@@ -344,20 +344,33 @@ class Forces:
         return tau
 
     def contact_states(self, Q, V) -> np.ndarray:
-        """(n, 10) hn_pin.kernels.contact_state at each row of Q, V (zeros without a contact)."""
+        """(n, K.CONTACT_OUT) hn_pin.kernels.contact_state's summary at each row of Q, V (zeros without a
+        contact): 0 the total force's magnitude (N), 1 and 2 the chest's and the neck front's penetration (m),
+        3 and 4 the total force's direction (x, z), 5 and 6 the two segments' forces (N), 8 and 9 the chin
+        centre (x, z) (m), in the T1 frame."""
+        return self._contact_history(Q, V)[0]
+
+    def contact_segments(self, Q, V) -> np.ndarray:
+        """(n, K.NSEG, 7) each segment's element (hn_pin.kernels.contact_state's seg: force (N), penetration
+        (m), its rate (m/s), normal (x, z) in the T1 frame, dF/ddelta, dF/ddelta_dot) at each row of Q, V;
+        segment 0 the chest, 1 the neck front."""
+        return self._contact_history(Q, V)[1]
+
+    def _contact_history(self, Q, V):
         Q, V = np.ascontiguousarray(Q, float), np.ascontiguousarray(V, float)
-        out = np.zeros((len(Q), 10))
+        out, seg = np.zeros((len(Q), K.CONTACT_OUT)), np.zeros((len(Q), K.NSEG, 7))
         if self.contact is not None:
             xf, xi = self.kernel_data
-            K.contact_history(Q, V, xf, xi, out)
-        return out
+            K.contact_history(Q, V, xf, xi, out, seg)
+        return out, seg
 
-    def contact_energy(self, Q) -> np.ndarray:
-        """(n,) the contact's elastic energy (J) at each row of Q."""
+    def contact_energy(self, Q, states=None) -> np.ndarray:
+        """(n,) the contact's elastic energy (J) at each row of Q: each segment's element's, added (states:
+        contact_states of Q, if the caller has them)."""
         if self.contact is None:
             return np.zeros(len(Q))
-        delta = self.contact_states(Q, np.zeros_like(np.asarray(Q, float)))[:, 1]
-        return self.contact.energy(delta)
+        st = self.contact_states(Q, np.zeros_like(np.asarray(Q, float))) if states is None else states
+        return self.contact.energy(st[:, 1]) + self.contact.energy(st[:, 2])
 
     def potential(self, qn, t: float = 0.0) -> float:
         """The elastic energy (J) at qn: the joint laws' (PassiveJoints.elastic_energy at time t) plus the

@@ -337,9 +337,16 @@ CTL = 9
 #: 1 prismatic along the parent frame's x, 2 along its z), its placement in the parent's frame (x, z, pitch).
 KIN = 4
 #: Floats of the contact block (xi[XI_OCON]): the chin's centre (x, z) in the head's frame, its radius, the
-#: chest segment's ends (x, z), (x, z) in T1's, the law's stiffness, exponent and damping, the tissue
-#: thickness and the bone stiffness (0: no bone stage).
-CON = 12
+#: surface's three points (x, z) in T1's (sternum_bottom, sternum_top, neck_front: the chest segment from the
+#: first to the second, the neck-front segment from the second to the third), the law's stiffness, exponent
+#: and damping, the tissue thickness and the bone stiffness (0: no bone stage).
+CON = 14
+#: The contact's segments (hn_pin.contact): 0 the chest (sternum), 1 the front of the neck's root.
+NSEG = 2
+#: contact_state's summary of a state (for hn_pin.channels), floats: the magnitude of the total force on the
+#: chin (N), each segment's penetration (m), the total force's direction (x, z; 0 apart), each segment's force
+#: (N), 0, the chin centre (x, z) in the T1 frame (m).
+CONTACT_OUT = 10
 
 
 @_jit
@@ -385,48 +392,62 @@ def point_jacobian(f, px, pz, frames, axes, p, J):
 
 
 @_jit
-def contact_state(q, v, xf, xi, frames, axes, out, nJ):
-    """The head-chest contact at (q, v) (hn_pin.contact): out = (force F (N), penetration delta (m), its
-    rate (m/s), normal (x, z), dF/ddelta (N/m), dF/ddelta_dot (N.s/m), chin centre (x, z)) in the T1 frame,
-    nJ (nn,) = n . dC/dq (m/rad or 1), the normal component of the chin centre's Jacobian. F = 0 apart.
+def contact_state(q, v, xf, xi, frames, axes, out, seg, nJ):
+    """The head-chest contact at (q, v) (hn_pin.contact): the chin's sphere against each segment of the
+    surface (the chest, then the front of the neck's root), each its own Hunt-Crossley element, their forces
+    added. seg (NSEG, 7): per segment (force F (N), penetration delta (m), its rate (m/s), normal (x, z) from
+    the segment to the chin centre, dF/ddelta (N/m), dF/ddelta_dot (N.s/m)), zeros apart; nJ (NSEG, nn) = n .
+    dC/dq (m/rad or 1), the normal component of the chin centre's Jacobian; out (CONTACT_OUT,) the summary.
     Needs chain_frames at q."""
     nn = xi[XI_NN]
     o = xi[XI_OCON]
     p = np.empty(2)
     J = np.empty((2, nn))
     point_jacobian(xi[XI_HEAD], xf[o], xf[o + 1], frames, axes, p, J)
-    r, ax, az, bx, bz = xf[o + 2], xf[o + 3], xf[o + 4], xf[o + 5], xf[o + 6]
-    k, ex, dmp, th, kb = xf[o + 7], xf[o + 8], xf[o + 9], xf[o + 10], xf[o + 11]
-    dx, dz = bx - ax, bz - az
-    s = ((p[0] - ax) * dx + (p[1] - az) * dz) / (dx * dx + dz * dz)
-    s = min(1.0, max(0.0, s))
-    ex_, ez_ = p[0] - (ax + s * dx), p[1] - (az + s * dz)
-    dist = math.sqrt(ex_ * ex_ + ez_ * ez_)
+    r = xf[o + 2]
+    k, ex, dmp, th, kb = xf[o + 9], xf[o + 10], xf[o + 11], xf[o + 12], xf[o + 13]
     for i in range(out.size):
         out[i] = 0.0
     out[8], out[9] = p[0], p[1]
-    for j in range(nn):
-        nJ[j] = 0.0
-    if not dist < r or dist <= 0.0:
-        return
-    nx, nz = ex_ / dist, ez_ / dist
-    for j in range(nn):
-        nJ[j] = nx * J[0, j] + nz * J[1, j]
-    delta = r - dist
-    rate = 0.0
-    for j in range(nn):
-        rate -= nJ[j] * v[j]
-    spring = k * delta ** ex
-    stiff = ex * k * delta ** (ex - 1.0)  # d spring / d delta
-    if kb > 0.0 and delta > th:           # the bone stage: the soft tissue between them compressed
-        spring += kb * (delta - th) ** ex
-        stiff += ex * kb * (delta - th) ** (ex - 1.0)
-    f = spring * (1.0 + dmp * rate)
-    out[1], out[2], out[3], out[4] = delta, rate, nx, nz
-    if f > 0.0:
-        out[0] = f
-        out[5] = stiff * (1.0 + dmp * rate)
-        out[6] = spring * dmp
+    fx = fz = 0.0
+    for e in range(NSEG):
+        for i in range(7):
+            seg[e, i] = 0.0
+        for j in range(nn):
+            nJ[e, j] = 0.0
+        ax, az, bx, bz = xf[o + 3 + 2 * e], xf[o + 4 + 2 * e], xf[o + 5 + 2 * e], xf[o + 6 + 2 * e]
+        dx, dz = bx - ax, bz - az
+        s = ((p[0] - ax) * dx + (p[1] - az) * dz) / (dx * dx + dz * dz)
+        s = min(1.0, max(0.0, s))
+        ex_, ez_ = p[0] - (ax + s * dx), p[1] - (az + s * dz)
+        dist = math.sqrt(ex_ * ex_ + ez_ * ez_)
+        if not dist < r or dist <= 0.0:
+            continue
+        nx, nz = ex_ / dist, ez_ / dist
+        for j in range(nn):
+            nJ[e, j] = nx * J[0, j] + nz * J[1, j]
+        delta = r - dist
+        rate = 0.0
+        for j in range(nn):
+            rate -= nJ[e, j] * v[j]
+        spring = k * delta ** ex
+        stiff = ex * k * delta ** (ex - 1.0)  # d spring / d delta
+        if kb > 0.0 and delta > th:           # the bone stage: the soft tissue between them compressed
+            spring += kb * (delta - th) ** ex
+            stiff += ex * kb * (delta - th) ** (ex - 1.0)
+        f = spring * (1.0 + dmp * rate)
+        seg[e, 1], seg[e, 2], seg[e, 3], seg[e, 4] = delta, rate, nx, nz
+        out[1 + e] = delta
+        if f > 0.0:
+            seg[e, 0] = f
+            seg[e, 5] = stiff * (1.0 + dmp * rate)
+            seg[e, 6] = spring * dmp
+            out[5 + e] = f
+            fx += f * nx
+            fz += f * nz
+    mag = math.sqrt(fx * fx + fz * fz)
+    if mag > 0.0:
+        out[0], out[3], out[4] = mag, fx / mag, fz / mag
 
 
 @_jit
@@ -592,7 +613,7 @@ def add_forces(q, v, xf, xi, tau, Dq, Dv, jac, slot=0):
     """Add the force elements of (xf, xi) (hn_pin.forces: the muscles, at their current (slot 0) or next
     (slot 1) activations, and the head-chest contact; none for the joint laws alone) at the neck state (q, v)
     (rad, rad/s; m, m/s for translations): their generalised forces into tau (nn,) and, with jac, their
-    derivatives into Dq, Dv (nn, nn) (the contact's: -dF/ddelta nJ nJ^T and -dF/ddelta_dot nJ nJ^T, the
+    derivatives into Dq, Dv (nn, nn) (the contact's, each segment's: -dF/ddelta nJ nJ^T and -dF/ddelta_dot nJ nJ^T, the
     normal's turning left out: a W-method needs no exact Jacobian). At slot 0 the muscles' feedback signals
     of the state are left in xf (muscle_control records them)."""
     nn = xi[XI_NN]
@@ -617,27 +638,29 @@ def add_forces(q, v, xf, xi, tau, Dq, Dv, jac, slot=0):
                 xf[os_ + 2 + m] = out[m, 1]
                 xf[os_ + 2 + nm + m] = out[m, 2]
     if xi[XI_CONTACT] != 0:
-        out, nJ = np.empty(10), np.empty(nn)
-        contact_state(q, v, xf, xi, frames, axes, out, nJ)
-        f = out[0]
-        if f > 0.0:
-            for j in range(nn):
-                tau[j] += f * nJ[j]
-            if jac:
-                for i in range(nn):
-                    for j in range(nn):
-                        Dq[i, j] -= out[5] * nJ[i] * nJ[j]
-                        Dv[i, j] -= out[6] * nJ[i] * nJ[j]
+        out, seg, nJ = np.empty(CONTACT_OUT), np.empty((NSEG, 7)), np.empty((NSEG, nn))
+        contact_state(q, v, xf, xi, frames, axes, out, seg, nJ)
+        for e in range(NSEG):
+            f = seg[e, 0]
+            if f > 0.0:
+                for j in range(nn):
+                    tau[j] += f * nJ[e, j]
+                if jac:
+                    for i in range(nn):
+                        for j in range(nn):
+                            Dq[i, j] -= seg[e, 5] * nJ[e, i] * nJ[e, j]
+                            Dv[i, j] -= seg[e, 6] * nJ[e, i] * nJ[e, j]
 
 
 @_jit
-def contact_history(Q, V, xf, xi, out):
-    """contact_state at every row of Q, V (n, nn): out (n, 10) (for hn_pin.channels)."""
+def contact_history(Q, V, xf, xi, out, seg):
+    """contact_state at every row of Q, V (n, nn): its summary out (n, CONTACT_OUT) (for hn_pin.channels) and
+    each segment's element seg (n, NSEG, 7)."""
     nn = xi[XI_NN]
-    frames, axes, nJ = np.empty((nn, 3)), np.empty((nn, 3)), np.empty(nn)
+    frames, axes, nJ = np.empty((nn, 3)), np.empty((nn, 3)), np.empty((NSEG, nn))
     for i in range(Q.shape[0]):
         chain_frames(Q[i], xf, xi, frames, axes)
-        contact_state(Q[i], V[i], xf, xi, frames, axes, out[i], nJ)
+        contact_state(Q[i], V[i], xf, xi, frames, axes, out[i], seg[i], nJ)
 
 
 @_jit

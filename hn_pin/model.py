@@ -18,7 +18,7 @@ from .io import note_input
 from .names import BASE_JOINTS, BODIES, GRAVITY, NECK_JOINTS
 
 #: Optional frames of the model: hn_pin.contact's landmarks (urdf/hn50m.toml [landmarks]).
-LANDMARKS = ("chin", "sternum_top", "sternum_bottom")
+LANDMARKS = ("chin", "sternum_top", "sternum_bottom", "neck_front")
 from .resources import path as _resource
 
 #: The model file shipped with hn-pin (urdf/hn50m.urdf in the repository; found by hn_pin.resources).

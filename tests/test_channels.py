@@ -131,25 +131,29 @@ def _reference_channels(chain, traj) -> dict:
 
 
 def _contact_geometry(chain, data, q, v, a):
-    """The head-chest contact from Pinocchio's frames (independent of hn_pin.kernels): the chin centre C and
-    the point P of the chest segment nearest it (ground), the normal n, the penetration and its rate, and
-    the law's force (N); None apart or without a contact."""
+    """The head-chest contact from Pinocchio's frames (independent of hn_pin.kernels): the chin centre C and,
+    for each segment of the surface (the chest, sternum_top to sternum_bottom; the neck front, sternum_top to
+    neck_front) the chin is within reach of, the normal n from its nearest point, the penetration, its rate
+    and the law's force (N); None without a contact."""
     c, fr, model = chain.forces.contact, chain.hn.frames, chain.model
     if c is None:
         return None
     pin.forwardKinematics(model, data, q, v, a)
     pin.updateFramePlacements(model, data)
-    C, A, B = (data.oMf[fr[n]].translation for n in ("chin", "sternum_top", "sternum_bottom"))
-    s = np.clip((C - A) @ (B - A) / ((B - A) @ (B - A)), 0.0, 1.0)
-    P = A + s * (B - A)
-    dist = np.linalg.norm(C - P)
-    if dist >= c.chin_radius:
-        return None
-    n = (C - P) / dist
     vel = lambda f: pin.getFrameVelocity(model, data, fr[f], pin.LOCAL_WORLD_ALIGNED).linear  # noqa: E731
-    v_chest = vel("sternum_top") + s * (vel("sternum_bottom") - vel("sternum_top"))  # T1 is rigid
-    rate = -n @ (vel("chin") - v_chest)
-    return C, n, c.chin_radius - dist, rate, float(c.force(c.chin_radius - dist, rate))
+    C = data.oMf[fr["chin"]].translation
+    elements = []
+    for a_name, b_name in (("sternum_top", "sternum_bottom"), ("sternum_top", "neck_front")):
+        A, B = data.oMf[fr[a_name]].translation, data.oMf[fr[b_name]].translation
+        s = np.clip((C - A) @ (B - A) / ((B - A) @ (B - A)), 0.0, 1.0)
+        dist = np.linalg.norm(C - (A + s * (B - A)))
+        if dist >= c.chin_radius:
+            continue
+        n = (C - (A + s * (B - A))) / dist
+        v_surface = vel(a_name) + s * (vel(b_name) - vel(a_name))  # T1 is rigid
+        rate = -n @ (vel("chin") - v_surface)
+        elements.append((n, c.chin_radius - dist, rate, max(0.0, float(c.force(c.chin_radius - dist, rate)))))
+    return C, elements
 
 
 def _reference_contact(chain, data, q, v, a) -> dict:
@@ -157,11 +161,11 @@ def _reference_contact(chain, data, q, v, a) -> dict:
     g = _contact_geometry(chain, data, q, v, a)
     if g is None:
         return {"contact_fx": 0.0, "contact_fz": 0.0, "contact_force": 0.0, "contact_energy": 0.0}
-    _, n, delta, _, F = g
+    force = sum((F * n for n, _, _, F in g[1]), np.zeros(3))
     R1 = data.oMf[chain.hn.frames["t1"]].rotation
-    f_t1 = R1.T @ (F * n)
-    return {"contact_fx": f_t1[0], "contact_fz": f_t1[2], "contact_force": F,
-            "contact_energy": float(chain.forces.contact.energy(delta))}
+    f_t1 = R1.T @ force
+    return {"contact_fx": f_t1[0], "contact_fz": f_t1[2], "contact_force": float(np.linalg.norm(force)),
+            "contact_energy": float(sum(chain.forces.contact.energy(d) for _, d, _, _ in g[1]))}
 
 
 def _contact_fext(chain, data, q, v, a):
@@ -171,11 +175,11 @@ def _contact_fext(chain, data, q, v, a):
     for _ in range(model.njoints):
         fext.append(pin.Force.Zero())
     g = _contact_geometry(chain, data, q, v, a)
-    if g is not None:
-        C, n, _, _, F = g
+    if g is not None and g[1]:
+        C = g[0]
         j = model.njoints - 1  # the head's joint
         M = data.oMi[j]
-        f = M.rotation.T @ (F * n)
+        f = M.rotation.T @ sum((F * n for n, _, _, F in g[1]), np.zeros(3))
         fext[j] = pin.Force(f, np.cross(M.rotation.T @ (C - M.translation), f))
     return fext
 

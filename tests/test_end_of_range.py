@@ -105,27 +105,59 @@ def test_the_contact_force_is_zero_apart_and_acts_along_its_normal(hn):
     centre, and its generalised forces are J_C^T F n (against finite differences of the contact energy)."""
     law = default_contact()
     f, xf, xi = _contact_kernel(hn, law)
-    out = np.zeros((1, 10))
-    K.contact_history(np.zeros((1, 8)), np.zeros((1, 8)), xf, xi, out)
-    assert out[0, 0] == 0.0 and out[0, 1] == 0.0
+    zero = np.zeros((1, 8))
+    assert not f.contact_states(zero, zero)[0, :8].any() and not f.contact_segments(zero, zero).any()
     q = np.radians([14, 13, 11, 12, 9, 7, 8, 6.0])  # the head 80 deg forward: the chin on the manubrium
     v = np.radians([50, 40, 30, 30, 20, 20, 20, 10.0])
-    K.contact_history(q[None], v[None], xf, xi, out)
-    F, delta, rate, nx, nz = out[0, :5]
+    seg = f.contact_segments(q[None], v[None])[0]
+    F, delta, rate, nx, nz = seg[0, :5]  # the chest's element
     assert delta > 0 and F > 0
     assert F == pytest.approx(float(law.force(delta, rate)), rel=1e-12)
     assert F == pytest.approx(law.stiffness * delta ** law.exponent * (1 + law.damping * rate), rel=1e-12) \
         if delta <= law.tissue_thickness else F > law.stiffness * delta ** law.exponent * (1 + law.damping * rate)
-    # the generalised forces of the contact alone, at rest (no damping): minus the gradient of its energy
+    _check_generalised_forces(f, q)
+    assert abs(np.hypot(nx, nz) - 1.0) < 1e-12
+    # each element's force is along its own normal, no tangential part: the chin's force is the sum of F n
+    C, _ = f.contact_wrench(q[None], np.zeros((1, 8)))
+    still = f.contact_segments(q[None], np.zeros((1, 8)))[0]
+    np.testing.assert_allclose(C[0], still[0, 0] * still[0, 3:5] + still[1, 0] * still[1, 3:5], rtol=1e-12)
+
+
+def _check_generalised_forces(f, q):
+    """The generalised forces of the contact alone at q, at rest (no damping): minus the gradient of its energy
+    (central differences)."""
     tau = f.torques(np.zeros(1), q[None], np.zeros((1, 8)))[0] - np.asarray(f.joints.torque(0.0, q, np.zeros(8))[0])
     h = 1e-7
     grad = np.array([(f.contact_energy((q + h * e)[None])[0] - f.contact_energy((q - h * e)[None])[0]) / (2 * h)
                      for e in np.eye(8)])
+    assert np.max(np.abs(tau)) > 1.0  # the contact really pushes
     np.testing.assert_allclose(tau, -grad, rtol=1e-5, atol=1e-9)
-    assert abs(np.hypot(nx, nz) - 1.0) < 1e-12
-    # the chin centre moved along the normal feels no tangential force: its force is F n
-    C, _ = f.contact_wrench(q[None], np.zeros((1, 8)))
-    assert np.allclose(C[0] / np.linalg.norm(C[0]), [nx, nz])
+
+
+def test_a_chin_above_the_jugular_notch_meets_the_front_of_the_neck(hn):
+    """The chest line alone ends at the jugular notch (sternum_top): a chin above the notch, the lower neck
+    flexed, met nothing there and could slip over that end into the neck (the cadaver set with firmer lower
+    levels did so on the NBDL pulse, to 101 deg head-T1). The front of the neck's root (sternum_top up to
+    neck_front) meets it and pushes it forward; where the chin sits in the notch both elements push, their
+    forces add, and the generalised forces are still minus the gradient of the contact's energy."""
+    law = default_contact()
+    f, _, _ = _contact_kernel(hn, law)
+    above = np.radians([6, 6, 6, 6, 6, 6, 0, 10.0])  # the lower neck flexed: the chin just above the notch
+    seg = f.contact_segments(above[None], np.zeros((1, 8)))[0]
+    st = f.contact_states(above[None], np.zeros((1, 8)))[0]
+    top = hn.model.frames[hn.frames["sternum_top"]].placement.translation
+    assert st[9] > top[2]  # the chin's centre is above the notch
+    assert seg[0, 0] == 0.0 and seg[1, 0] > 0  # the neck front's element: the chest line alone gives nothing
+    assert seg[1, 3] > 0.9  # forward, away from the neck
+    assert st[0] == pytest.approx(seg[1, 0], rel=1e-12) and st[6] == seg[1, 0] and st[2] == seg[1, 1]
+    _check_generalised_forces(f, above)
+    notch = np.radians([16, 15, 12, 14, 10, 5, 14, 1.0])  # the chin pressed into the notch: both elements
+    seg = f.contact_segments(notch[None], np.zeros((1, 8)))[0]
+    assert seg[0, 0] > 0 and seg[1, 0] > 0
+    st = f.contact_states(notch[None], np.zeros((1, 8)))[0]
+    total = seg[0, 0] * seg[0, 3:5] + seg[1, 0] * seg[1, 3:5]
+    np.testing.assert_allclose(st[0] * st[3:5], total, rtol=1e-12)
+    _check_generalised_forces(f, notch)
 
 
 def test_energy_is_conserved_with_the_contact_on_and_damping_off(hn):
@@ -274,3 +306,19 @@ def test_the_embedded_frontal_pulse_lets_the_chin_touch_the_chest(hn):
     assert np.max(run.channels[C["contact_force"]]) > 10.0
     t = pulses.grid(0.05)
     assert t[0] == 0.0
+
+
+def test_a_model_without_the_neck_front_landmark_cannot_have_the_contact(tmp_path):
+    """The contact's surface is all four landmarks: a model whose table lacks one (a user's older
+    urdf/hn50m.toml) gets one error naming the file and the missing frame, not a contact with half a surface."""
+    from hn_pin import urdfgen
+    from hn_pin.forces import ForceError
+    from hn_pin.model import load_model
+    table = urdfgen.read_table()
+    del table["landmarks"]["neck_front"]
+    urdf = tmp_path / "old.urdf"
+    urdf.write_text(urdfgen.build(table))
+    old = load_model(urdf)
+    with pytest.raises(ForceError, match=r"old\.urdf: the head-chest contact needs the frames .*missing: neck_front"):
+        Forces.of(_plain(old), old, contact=True)
+    Forces.of(_plain(old), old, contact=False)  # the rest of the model works

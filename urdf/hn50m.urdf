@@ -62,6 +62,13 @@
     <child link="sternum_bottom"/>
     <origin xyz="0.0813 0 -0.1045" rpy="0 0 0"/>
   </joint>
+  <link name="neck_front">
+  </link>
+  <joint name="neck_front_fixed" type="fixed">
+    <parent link="t1"/>
+    <child link="neck_front"/>
+    <origin xyz="0.0615 0 0.018" rpy="0 0 0"/>
+  </joint>
   <joint name="t1_c7" type="revolute">
     <parent link="t1"/>
     <child link="c7"/>
