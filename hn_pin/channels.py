@@ -507,7 +507,7 @@ class _Evaluation:
         chain, needs = self.chain, self.needs
         loads, head_acc, energy = "loads" in needs, "head_acc" in needs, "energy" in needs
         pos = "pos" in needs or head_acc
-        out = {}
+        out, kin = {}, None
         if pos or energy:
             pl = _planar(chain.hn)
             trans = None if self.irot is None else (self.dq, self.dv, self.da if head_acc else None)
@@ -525,12 +525,13 @@ class _Evaluation:
         if energy:
             out["energy"] = pl.energy(kin)
         if loads:
-            out["wrench"] = self._wrenches()
+            out["wrench"] = self._wrenches(kin)
         return out
 
-    def _wrenches(self) -> dict:
+    def _wrenches(self, kin=None) -> dict:
         """upper, lower, t1 -> (n, 3) sagittal wrench (Fx, Fz, My): Pinocchio's RNEA on all samples at once
-        (`_LoadModel`); the lower one moved to T1's origin and turned into T1's axes for t1."""
+        (`_LoadModel`); the lower one moved to T1's origin and turned into T1's axes for t1. kin: the planar
+        kinematics of the samples, if the caller has them (`_Planar.kinematics`, accelerations or not)."""
         if self.irot is None:
             lm = _load_model(self.chain.hn)
             f = lm.wrenches(self.qb, self.vb, self.ab, self.qn, self.vn, self.an)
@@ -546,13 +547,13 @@ class _Evaluation:
             dx, dz = rotate_y(th0, self.dq[:, 0, 0], self.dq[:, 0, 1])  # the C7-T1 centre moved, T1 axes
             tx, tz = lm.t_lower[0] + dx, lm.t_lower[1] + dz
         if self.chain.forces.contact is not None:  # the chest's push on the chin is no load of the neck's
-            f = f - self._contact_wrenches()
+            f = f - self._contact_wrenches(kin)
         upper, lower = -f[-1], -f[0]  # the upper body's load on the lower one, in the upper body's frame
         fx, fz = rotate_y(th0 + self.qn[:, 0], lower[:, 0], lower[:, 1])  # into T1's axes
         t1 = np.stack([fx, fz, lower[:, 2] + tz * fx - tx * fz], axis=1)  # moment about T1's origin
         return {"upper": upper, "lower": lower, "t1": t1}
 
-    def _contact_wrenches(self) -> np.ndarray:
+    def _contact_wrenches(self, kin=None) -> np.ndarray:
         """(2, n, 3): the head-chest contact's force on the head as the sections of the joints _LoadModel
         splits (C7-T1, OC) see it, (Fx, Fz) in the body above the joint's frame and My about the joint's
         centre: the part of the RNEA's wrench of the motion that the chest, not the neck, supplies."""
@@ -562,8 +563,9 @@ class _Evaluation:
         cx, cz = rotate_y(pitch, c[:, 8], c[:, 9])
         cx, cz = cx + self.qb[:, 0], cz + self.qb[:, 1]  # the chin centre it acts through, ground frame
         pl = _planar(self.chain.hn)
-        trans = None if self.irot is None else (self.dq, self.dv, None)
-        kin = pl.kinematics(self.qb, self.vb, self.ab, self.qn, self.vn, None, trans)
+        if kin is None:  # the bodies' angles and origins: the same with or without accelerations
+            trans = None if self.irot is None else (self.dq, self.dv, None)
+            kin = pl.kinematics(self.qb, self.vb, self.ab, self.qn, self.vn, None, trans)
         split = _LoadModel.split_joints(len(pl.th0))
         out = np.empty((len(split), len(self.t), 3))
         for i, k in enumerate(split):  # body k, above split joint k: its origin is the joint's centre
