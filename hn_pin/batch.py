@@ -179,10 +179,13 @@ def simulate_batch(bases, passives, *, codes: Sequence[str], t_end: float | None
     base_samples = tuple(np.stack([s[k] for s in samples], axis=1) for k in range(3))  # (n_t, n_bases, 3)
     where = {id(b): k for k, b in enumerate(distinct)}
     live = [r for r in range(N) if errors[r] is None]
-    for r in live:
+    asked, have = [c for c in codes if chn.is_muscle_code(c)], {}  # have: muscle names -> their codes
+    for r in live if asked else ():
         mus = chains[r].forces.muscles
-        have = chn.muscle_codes(mus.names()) if mus is not None else {}
-        lack = [c for c in codes if c[2:6] == "MUSC" and c not in have]
+        names = tuple(mus.names()) if mus is not None else ()
+        if names not in have:
+            have[names] = chn.muscle_codes(names)
+        lack = [c for c in asked if c not in have[names]]
         if lack:
             has = f"{len(mus.names())} muscles" if mus is not None else "no muscles"
             raise BatchError(f"simulate_batch: channel {lack[0]!r} ({chn.describe(lack[0])[0]}) is not one of run "

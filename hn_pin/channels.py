@@ -43,8 +43,9 @@ from .errors import UserError
 from .names import LEVELS
 from .planar import rotate_y
 
-__all__ = ["C", "CHANNELS", "MUSCLE_CODE", "MUSCLE_QUANTITIES", "REGISTRY", "T1_LOAD", "Channel", "ChannelError",
-           "compute", "describe", "muscle_code", "muscle_codes", "transfer_t1_load"]
+__all__ = ["C", "CHANNELS", "MUSCLE_CODE", "MUSCLE_LOCATION", "MUSCLE_QUANTITIES", "REGISTRY", "T1_LOAD", "Channel",
+           "ChannelError", "compute", "describe", "is_muscle_code", "muscle_code", "muscle_codes",
+           "transfer_t1_load"]
 
 
 class ChannelError(UserError):
@@ -626,11 +627,20 @@ MUSCLE_QUANTITIES = (("FO", "tendon force", "N", 0), ("ST", "fibre strain from i
                      ("00", "activation", "1", 2))
 
 
+#: The main location of every muscle channel's code (its characters 3-6; MUSCLE_CODE's fine location follows).
+MUSCLE_LOCATION = "MUSC"
+
+
+def is_muscle_code(code: str) -> bool:
+    """Whether `code` is shaped as a muscle's channel code (whether the muscle exists is muscle_codes')."""
+    return code[2:6] == MUSCLE_LOCATION
+
+
 def muscle_code(name: str, dimension: str) -> str:
     """The channel code of muscle `name`'s quantity `dimension` (MUSCLE_QUANTITIES: "FO", "ST", "00")."""
     if name not in MUSCLE_CODE:
         raise ChannelError(f"muscle {name!r} has no channel code (hn_pin.channels.MUSCLE_CODE)")
-    return _code(f"MUSC{MUSCLE_CODE[name]}", "00", dimension, "0")
+    return _code(MUSCLE_LOCATION + MUSCLE_CODE[name], "00", dimension, "0")
 
 
 def muscle_codes(names) -> dict:
@@ -647,7 +657,7 @@ def describe(code: str) -> tuple[str, str]:
     """(description, unit) of any channel code hn-pin writes: CHANNELS' or a muscle's."""
     if code in CHANNELS:
         return CHANNELS[code]
-    hit = muscle_codes([n for n, c in MUSCLE_CODE.items() if c == code[6:10]]).get(code) if code[2:6] == "MUSC" else None
+    hit = muscle_codes([n for n, c in MUSCLE_CODE.items() if c == code[6:10]]).get(code) if is_muscle_code(code) else None
     if hit is None:
         raise ChannelError(f"unknown channel code {code!r}")
     return hit
@@ -692,17 +702,17 @@ def compute(chain, traj, codes=None) -> dict[str, np.ndarray]:
         chosen = REGISTRY
     else:
         codes = [codes] if isinstance(codes, str) else list(dict.fromkeys(codes))
-        unknown = [c for c in codes if c not in _BY_CODE and c[2:6] != "MUSC"]
+        unknown = [c for c in codes if c not in _BY_CODE and not is_muscle_code(c)]
         if unknown:
             raise ChannelError(f"unknown channel code(s) {', '.join(map(repr, unknown))}; expected codes of "
                                f"hn_pin.channels.CHANNELS, e.g. {REGISTRY[0].code!r}")
         chosen = [_BY_CODE[c] for c in codes if c in _BY_CODE]
     mus = getattr(getattr(chain, "forces", None), "muscles", None)
     extra = {}
-    if mus is not None and (codes is None or any(c[2:6] == "MUSC" for c in codes)):
+    if mus is not None and (codes is None or any(is_muscle_code(c) for c in codes)):
         extra = _muscle_channels(chain, traj)
     if codes is not None:
-        missing = [c for c in codes if c[2:6] == "MUSC" and c not in extra]
+        missing = [c for c in codes if is_muscle_code(c) and c not in extra]
         if missing:
             raise ChannelError(f"channel {missing[0]!r}: the run has no such muscle (its muscles' channels: "
                                f"{', '.join(list(extra)[:3]) or 'none, it has no muscles'} ...)")
