@@ -79,8 +79,9 @@ def hic(t, a_res, max_window=0.015):
 
     Exact on the sample grid: every window whose ends are samples is evaluated, the integral is the cumulative
     trapezoid, so the result is the maximum over all (t_i, t_j) with 0 < t_j - t_i <= max_window. Cost
-    O(n * max_window / dt): a Python loop over the window lengths in samples, vectorised over the start times.
-    Per length the power 2.5 (most of the cost) is taken only where the mean acceleration is within 1e-12 of
+    O(n * max_window / dt) (:func:`hic_windows`): a loop over the window lengths in samples, vectorised over
+    the start times, or where numba runs already (a process that has simulated) the same loop compiled. Per
+    length the power 2.5 (most of the cost) is taken only where the mean acceleration is within 1e-12 of
     its maximum: the value rises with the mean, and pow is accurate to < 1 ulp, so no other start can reach
     the maximum (2.5e-12 is ~10^4 ulp); the result and its window are the full evaluation's, bit for bit.
 
@@ -102,6 +103,19 @@ def hic(t, a_res, max_window=0.015):
         raise CriteriaError("max_window is shorter than one sample step")
     ag = a / G
     cum = np.concatenate(([0.0], np.cumsum(0.5 * (ag[1:] + ag[:-1]) * h)))  # integral from t[0], g.s
+    from .iso18571 import numba_started
+    if numba_started():  # the compiled form of the same loop (hn_pin._jit), ~10x faster, where numba runs
+        from ._jit import hic_windows as search
+    else:
+        search = hic_windows
+    best, i1, i2 = search(cum, h, kmax)
+    return float(best), float(t[i1]), float(t[i2])
+
+
+def hic_windows(cum, h, kmax) -> tuple[float, int, int]:
+    """hic's search, numpy form: (HIC, i1, i2) over the windows (i1, i1 + k), k = 1 ... kmax samples, of
+    the cumulative integral cum (g.s, cum[0] = 0; step h, s). hn_pin._jit.hic_windows is the same loop
+    compiled (the same operations and tie order: the same value and window, tested)."""
     best, i1, i2 = -1.0, 0, 1
     for k in range(1, kmax + 1):
         w = k * h
@@ -116,7 +130,7 @@ def hic(t, a_res, max_window=0.015):
             i, v = 0, w * 0.0
         if v > best:
             best, i1, i2 = v, i, i + k
-    return best, float(t[i1]), float(t[i2])
+    return best, i1, i2
 
 
 def _modes(x, y, xpos, xneg, ypos, yneg, names):

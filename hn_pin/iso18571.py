@@ -5,7 +5,7 @@ ISO/TS 18571:2014 with its default parameters, for two curves sampled on one 10 
 :func:`hn_pin.scoring.iso18571`, resamples them). The reference implementation is the
 ``objective-rating-metrics`` package (TU Graz, class ``ISO18571``); this module reproduces it, and the
 tests compare every sub-rating and R with it to 1e-6. The dynamic time warping has two kernels giving the
-same paths: numpy (several pairs in lockstep) and numba (hn_pin._dtw_jit, compiled once per installation
+same paths: numpy (several pairs in lockstep) and numba (hn_pin._jit, compiled once per installation
 into numba's on-disk cache, not in every process), taken for batches and wherever numba runs already.
 
 Definitions (r = reference, c = comparison/model, N samples):
@@ -229,15 +229,15 @@ def _chunk_cells(pairs):
     return (2 * nmax + 1) * len(pairs) * (wmax + 4)
 
 
-#: Pairs from which :func:`_dtw_paths` uses the compiled kernel (hn_pin._dtw_jit) in a process where numba has
+#: Pairs from which :func:`_dtw_paths` uses the compiled kernel (hn_pin._jit) in a process where numba has
 #: not started: its start-up (~0.5 s) against ~20 ms saved per pair of 0.3 s at 10 kHz. Where numba runs
-#: already (the process has simulated or filtered: :func:`_numba_started`), loading the cached DTW
+#: already (the process has simulated or filtered: :func:`numba_started`), loading the cached DTW
 #: costs some 10 ms and the compiled kernel is taken for any number of pairs.
 JIT_MIN_PAIRS = 32
-_jit = [None]
+_compiled = [None]
 
 
-def _numba_started() -> bool:
+def numba_started() -> bool:
     """Whether this process has loaded machine code of hn-pin's compiled kernels (a numba dispatcher of
     hn_pin.kernels or hn_pin.j211 with an overload): numba's start-up is then paid."""
     for name in ("hn_pin.kernels", "hn_pin.j211"):
@@ -248,18 +248,18 @@ def _numba_started() -> bool:
 
 
 def _jit_kernel(n_pairs: int):
-    """The compiled kernels (module hn_pin._dtw_jit) if loaded already or worth loading for n_pairs pairs,
+    """The compiled kernels (module hn_pin._jit) if loaded already or worth loading for n_pairs pairs,
     else None."""
-    if _jit[0] is None and (n_pairs >= JIT_MIN_PAIRS or _numba_started()):
-        from . import _dtw_jit
-        _jit[0] = _dtw_jit
-    return _jit[0]
+    if _compiled[0] is None and (n_pairs >= JIT_MIN_PAIRS or numba_started()):
+        from . import _jit as compiled
+        _compiled[0] = compiled
+    return _compiled[0]
 
 
 def _dtw_paths(pairs, jit: bool | None = None):
     """Warping paths [(ix, iy), ...] for pairs [(x, y), ...] (each x and y of one length N, which may differ
     between pairs). Two kernels of the same recursion, floating-point operations and tie order, hence the
-    same paths (tested): numba's (hn_pin._dtw_jit, one pair at a time) when `jit` is True, or by default
+    same paths (tested): numba's (hn_pin._jit, one pair at a time) when `jit` is True, or by default
     (None) when it is loaded already, numba runs already or there are at least JIT_MIN_PAIRS pairs
     (:func:`_jit_kernel`); otherwise numpy's, several pairs in lockstep (arrays of pairs x band), described
     here.

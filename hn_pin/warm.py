@@ -3,8 +3,8 @@
     python -m hn_pin.warm        # once per host after installing hn-pin (or in the image build): then no
                                  # process there compiles, every one loads the cached machine code
 
-hn-pin's numba kernels (hn_pin.kernels, the J211 filter's passes, the rating's DTW) are compiled with
-``cache=True``: the machine code is written under ``$NUMBA_CACHE_DIR`` if set, else beside the installed
+hn-pin's numba kernels (hn_pin.kernels, the J211 filter's passes, the rating's DTW and the HIC search) are
+compiled with ``cache=True``: the machine code is written under ``$NUMBA_CACHE_DIR`` if set, else beside the installed
 modules (``__pycache__``) where that folder is writable, else in numba's user cache folder, keyed by the
 source file, the argument types and the CPU. The first process to call a kernel after an installation (or
 an edit of its module) compiles it, about 30 s for all of them on 2 cores; every later process loads it
@@ -35,6 +35,7 @@ def warm_up() -> float:
     from . import runner
     from .batch import simulate_batch
     from .channels import CHANNELS, C
+    from .criteria import hic
     from .j211 import cfc_filter
     from .scoring import iso18571_many
 
@@ -46,6 +47,7 @@ def warm_up() -> float:
     ref = np.sin(300.0 * run.t)  # the model's first milliseconds are near rest: rate a curve near them
     iso18571_many([(run.t, ref, res.t, 1.1 * ref + res.channels[C["head_t1_angle"]][0], None, None)])
     cfc_filter(run.channels[C["head_ax"]], setup.dt, 60)
+    hic(run.t, np.abs(ref) * 100.0)  # the compiled HIC search (hn_pin._jit), as a run's criteria take it
     return time.perf_counter() - t0
 
 

@@ -64,16 +64,25 @@ def hic_every_start(t, a, w_max):
     return best, float(t[i1]), float(t[i2])
 
 
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "compiled"])
 @pytest.mark.parametrize("kind", ["random", "plateaus", "zero", "constant", "pulse"])
-def test_hic_equals_every_start_evaluated_bit_for_bit(kind, rng):
+def test_hic_equals_every_start_evaluated(kind, compiled, rng, monkeypatch):
     """hic takes the power only where the mean can reach the maximum: value and window are those of
-    evaluating every start, exactly, also where equal means tie (plateaus, a constant, zero)."""
+    evaluating every start, also where equal means tie (plateaus, a constant, zero); in both forms of the
+    search, numpy's (bit for bit) and the compiled one that a process running numba takes (hn_pin._jit:
+    the same window; the value to 2 ulp, as its pow is the C library's and numpy's may be a SIMD one)."""
+    import hn_pin.iso18571 as iso
+    monkeypatch.setattr(iso, "numba_started", lambda: compiled)
     t = np.arange(1500) * 1e-4
     a = {"random": rng.uniform(0, 500, t.size), "plateaus": np.round(rng.uniform(0, 4, t.size)) * G,
          "zero": np.zeros(t.size), "constant": np.full(t.size, 123.0),
          "pulse": half_sine(t, 60.0, 0.02, 0.05) + rng.uniform(0, 1e-9, t.size)}[kind]
     for w in (0.015, 0.036, 0.002):
-        assert hic(t, a, w) == hic_every_start(t, a, w), (kind, w)
+        got, want = hic(t, a, w), hic_every_start(t, a, w)
+        if compiled:
+            assert got[1:] == want[1:] and got[0] == pytest.approx(want[0], rel=4.5e-16, abs=0.0), (kind, w)
+        else:
+            assert got == want, (kind, w)
 
 
 @pytest.mark.parametrize("dur", [0.030, 0.010])  # longer and shorter than the 15 ms window

@@ -1,18 +1,20 @@
-"""The magnitude rating's dynamic time warping compiled by numba: the same recursion, floating-point operations
-and tie order as :func:`hn_pin.iso18571._dtw_chunk` (numpy), some 20x faster per pair.
+"""Compiled kernels of the rating and the criteria (numba): the magnitude rating's dynamic time warping and the
+HIC window search, each with the same recursion, floating-point operations and tie order as its numpy form
+(:func:`hn_pin.iso18571._dtw_chunk`, some 20x slower per pair; :func:`hn_pin.criteria.hic_windows`, ~10x).
 
-Used by :func:`hn_pin.iso18571._dtw_paths` for batches (a sweep, the batch scorer) and wherever numba is
-started already (a process that has simulated), where numba's start-up in a new process (its import and
+Used for batches (a sweep, the batch scorer) and wherever numba is started already (a process that has
+simulated: :func:`hn_pin.iso18571.numba_started`), where numba's start-up in a new process (its import and
 loading the cached machine code, ~0.5 s) is paid; the compiled code is cached on disk (``cache=True``: next
 to this file, or numba's user cache folder when that is not writable), so it is compiled once per
-installation, not per process. The tests check that both kernels give the same warping paths.
+installation, not per process. The tests check that both forms give the same warping paths and the same HIC
+and window.
 """
 from __future__ import annotations
 
 import numpy as np
 from numba import njit, uint64
 
-__all__ = ["dtw_path"]
+__all__ = ["dtw_path", "hic_windows"]
 
 
 @njit(cache=True, boundscheck=False)
@@ -80,3 +82,44 @@ def dtw_path(x, y, w):  # pragma: no cover - compiled; tested through hn_pin.iso
         ix[m] = i
         iy[m] = j
     return ix[m::-1].copy(), iy[m::-1].copy()
+
+
+@njit(cache=True, boundscheck=False)
+def hic_windows(cum, h, kmax):  # pragma: no cover - compiled; tested against hn_pin.criteria's numpy form
+    """(HIC, i1, i2) over the windows (i1, i2 = i1 + k), k = 1 ... kmax samples, of the cumulative integral
+    cum (g.s, cum[0] = 0) on a grid of step h (s): :func:`hn_pin.criteria.hic_windows`'s loop, each window
+    length's mean (cum[i + k] - cum[i]) / (k h), the power 2.5 taken only within 1e-12 of that length's
+    largest mean, the first start of the largest value kept, and a length replacing the best only if
+    strictly larger.
+
+    Divisions are saved, not changed: the largest mean is the largest difference divided by w = k h
+    (rounded division by w > 0 is monotone), and a start whose difference is below (1 - 2e-12) times the
+    largest has a mean below the 1e-12 margin whatever the rounding (a few ulp against 1e-12), so only the
+    others are divided and compared as numpy compares them."""
+    n = cum.size
+    best, i1, i2 = -1.0, 0, 1
+    for k in range(1, kmax + 1):
+        w = k * h
+        dmax = -np.inf
+        for i in range(n - k):
+            d = cum[i + k] - cum[i]
+            if d > dmax:
+                dmax = d
+        top = dmax / w
+        if top > 0.0:
+            near = top * (1.0 - 1e-12)
+            dthr = dmax * (1.0 - 2e-12)
+            v, j = -1.0, 0
+            for i in range(n - k):
+                d = cum[i + k] - cum[i]
+                if d >= dthr:
+                    m = d / w
+                    if m >= near:
+                        x = w * m ** 2.5
+                        if x > v:
+                            v, j = x, i
+        else:
+            v, j = w * 0.0, 0
+        if v > best:
+            best, i1, i2 = v, j, j + k
+    return best, i1, i2
