@@ -83,7 +83,9 @@ def hic(t, a_res, max_window=0.015):
     the start times, or where numba runs already (a process that has simulated) the same loop compiled. Per
     length the power 2.5 (most of the cost) is taken only where the mean acceleration is within 1e-12 of
     its maximum: the value rises with the mean, and pow is accurate to < 1 ulp, so no other start can reach
-    the maximum (2.5e-12 is ~10^4 ulp); the result and its window are the full evaluation's, bit for bit.
+    the maximum (2.5e-12 is ~10^4 ulp); the result and its window are the full evaluation's, bit for bit
+    (the compiled loop's: the same window, and the value to the ulp of the C library's pow where numpy's
+    is a SIMD one).
 
     t: uniform, strictly increasing sample times (s); a_res: resultant acceleration (m/s^2, >= 0).
     Returns HIC (dimensionless by convention, g^2.5 s) and the window ends t1, t2 (s).
