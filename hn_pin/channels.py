@@ -26,8 +26,9 @@ One registry, :data:`REGISTRY`: every channel's code, description, unit, short n
 together. :data:`CHANNELS` (code -> (description, unit), the CSV's column order) and :data:`C` (short name
 -> code) derive from it. :func:`compute` evaluates the channels asked for on a whole trajectory at once,
 as whole-array numpy: the kinematics and energies from the chain's geometry and inertias as Pinocchio's
-model holds them (the chain is planar), the joint wrenches from one call of Pinocchio's parallel RNEA on all
-samples, the neck accelerations from the integrator (Trajectory.a) or else one Pinocchio RNEA and CRBA per
+model holds them (the chain is planar), the joint wrenches by Newton-Euler on the same kinematics (equal to
+Pinocchio's RNEA at every joint, tested; with hn_pin.translation's compliance, one call of its parallel RNEA on
+all samples), the neck accelerations from the integrator (Trajectory.a) or else one Pinocchio RNEA and CRBA per
 sample.
 """
 from __future__ import annotations
@@ -293,6 +294,35 @@ class _Planar:
         a = kin["ao"][j] + kin["al"][j][:, None] * wr - w ** 2 * r if with_acc else None
         return p, v, a
 
+    def section_wrenches(self, kin, split) -> np.ndarray:
+        """(len(split), n, 3): at each neck joint k of `split` (0 C7-T1 ... 7 OC), the wrench (Fx, Fz, My) the
+        lower body transmits to the upper one, at the joint centre in the upper body's frame, from the
+        kinematics with accelerations (:meth:`kinematics` with an): Newton-Euler of the bodies above the
+        joint, F = sum m (a_G - g) and My = sum (I_yy alpha + (r_G - o_k) x m (a_G - g)) - the wrench that
+        Pinocchio's RNEA gives that joint (tested equal at every joint, to rounding). Planar: the y part of
+        omega x I omega is 0. Moments are summed about T1's origin (the ground positions are metres off on a
+        sled) and moved to each joint's centre."""
+        o_t1 = kin["o"][-1]
+        n = len(o_t1)
+        Fx, Fz, M, above = 0.0, 0.0, 0.0, {}
+        for j in range(len(self.mass) - 1, -1, -1):  # head down to C7: each joint's bodies above it
+            rx, rz = rotate_y(kin["phi"][j], *self.lever[j])  # origin to centre of mass, ground axes
+            w2, al, o, ao = kin["w"][j] ** 2, kin["al"][j], kin["o"][j], kin["ao"][j]
+            m = self.mass[j]
+            fx = m * (ao[:, 0] + al * rz - w2 * rx - self.g[0])  # m (a_G - g), as _Planar.point's a_G
+            fz = m * (ao[:, 1] - al * rx - w2 * rz - self.g[1])
+            cx, cz = o[:, 0] - o_t1[:, 0] + rx, o[:, 1] - o_t1[:, 1] + rz  # the centre from T1's origin
+            Fx, Fz = Fx + fx, Fz + fz
+            M = M + self.iyy[j] * al + cz * fx - cx * fz
+            above[j] = (Fx, Fz, M)
+        out = np.empty((len(split), n, 3))
+        for i, k in enumerate(split):
+            Fx, Fz, M = above[k]
+            dx, dz = kin["o"][k][:, 0] - o_t1[:, 0], kin["o"][k][:, 1] - o_t1[:, 1]
+            out[i, :, 0], out[i, :, 1] = rotate_y(-kin["phi"][k], Fx, Fz)
+            out[i, :, 2] = M - (dz * Fx - dx * Fz)
+        return out
+
     def energy(self, kin) -> dict:
         """Kinetic and gravitational potential energy (J) of the neck bodies C7..head."""
         kin_e = grav = 0.0
@@ -303,65 +333,24 @@ class _Planar:
         return {"kinetic": kin_e, "gravity": grav}
 
 
-class _LoadModel:
-    """The wrenches at the neck's lowest (C7-T1) and highest (OC) joints, every sample in one call of
-    Pinocchio's `rneaInParallel`, on a copy of the model in which those two joints are planar joints - the
-    revolute joint about y followed by two prismatic joints along its own x and z, held at 0: the
-    generalised forces RNEA returns for those are the force components x, z and the moment about y that
-    the lower body transmits to the upper one at the joint centre, in the upper body's frame (the same
-    wrench Pinocchio's data.f holds). The joints between stay revolute: the channels load no other level,
-    and each split joint adds two to the coordinates RNEA runs through."""
-
-    SPLIT = (0, -1)  #: the neck joints split, lowest and highest (None: every one)
-
-    @classmethod
-    def split_joints(cls, nn: int) -> list[int]:
-        """The split joints' indices among nn neck joints, torso to head: the rows of :meth:`wrenches`."""
-        return list(range(nn)) if cls.SPLIT is None else sorted({k % nn for k in cls.SPLIT})
-
-    def __init__(self, hn):
-        model, nb, nn = hn.model, hn.nb, hn.nn
-        m = pin.Model()
-        m.gravity = model.gravity
-        parent = 0
-        for j in range(1, nb + 1):
-            parent = m.addJoint(parent, model.joints[j], model.jointPlacements[j], model.names[j])
-            m.appendBodyToJoint(parent, model.inertias[j], pin.SE3.Identity())
-        split = self.split_joints(nn)
-        self.cols, neck = [], []  # per split joint: the generalised-force indices of (Fx, Fz, My)
-        for k in range(nn):
-            j = nb + 1 + k
-            ry = m.addJoint(parent, pin.JointModelRY(), model.jointPlacements[j], model.names[j])
-            parent = ry
-            if k in split:
-                px = m.addJoint(ry, pin.JointModelPX(), pin.SE3.Identity(), model.names[j] + "_fx")
-                parent = m.addJoint(px, pin.JointModelPZ(), pin.SE3.Identity(), model.names[j] + "_fz")
-                self.cols.append([m.idx_vs[px], m.idx_vs[parent], m.idx_vs[ry]])
-            m.appendBodyToJoint(parent, model.inertias[j], pin.SE3.Identity())
-            neck.append(m.idx_vs[ry])
-        self.model, self.nb, self.nn = m, nb, nn
-        self.pool = pin.ModelPool(m, 1)
-        self.neck = np.array(neck)  # the revolute coordinates
-        M0 = model.jointPlacements[nb + 1]
-        self.t_lower = (float(M0.translation[0]), float(M0.translation[2]))
-        self.th0_lower = float(np.arctan2(M0.rotation[0, 2], M0.rotation[0, 0]))
-
-    def wrenches(self, qb, vb, ab, qn, vn, an) -> np.ndarray:
-        """(len(split_joints), n, 3): at the split joints (C7-T1, OC; every joint for SPLIT None), torso to
-        head, and each sample, the lower body's (Fx, Fz, My) on the upper one."""
-        n, nv = len(qb), self.model.nv
-        Q, V, A = (np.zeros((nv, n), order="F") for _ in range(3))
-        for X, b, x in ((Q, qb, qn), (V, vb, vn), (A, ab, an)):
-            X[:self.nb] = b.T
-            X[self.neck] = x.T
-        tau = pin.rneaInParallel(1, self.pool, Q, V, A).reshape(nv, n)
-        return np.stack([tau[c].T for c in self.cols])
+#: The neck joints whose wrenches the load channels give (indices among the neck joints, torso to head): C7-T1
+#: and OC, the rows of :func:`_section_wrenches` for the channels.
+_LOAD_JOINTS = (0, -1)
 
 
-class _AllLevelLoads(_LoadModel):
-    """_LoadModel with every neck joint split: the loads at all eight levels (validation.translation's)."""
+def _load_joints(nn: int) -> list[int]:
+    """_LOAD_JOINTS among nn neck joints, lowest first."""
+    return sorted({k % nn for k in _LOAD_JOINTS})
 
-    SPLIT = None
+
+def _section_wrenches(hn, qb, vb, ab, qn, vn, an, split=None) -> np.ndarray:
+    """(len(split), n, 3) the wrenches (Fx, Fz, My) the lower body transmits to the upper one at the neck
+    joints `split` (None: all eight), in the upper body's frame, at the states given (base qb, vb, ab (n, 3);
+    neck qn, vn, an (n, 8)): `_Planar.section_wrenches` on the planar kinematics (validation.translation's
+    loads at every level)."""
+    pl = _planar(hn)
+    kin = pl.kinematics(qb, vb, ab, qn, vn, an)
+    return pl.section_wrenches(kin, range(len(pl.th0)) if split is None else split)
 
 
 class _FullLoads:
@@ -387,20 +376,12 @@ _PER_MODEL: dict = {}
 
 
 def _per_model(cls, hn):
-    """cls(hn), built once per HeadNeck model (the _LoadModel and _Planar of the vectorised channels)."""
+    """cls(hn), built once per HeadNeck model (the _Planar and _FullLoads of the vectorised channels)."""
     key = (cls, id(hn.model))
     hit = _PER_MODEL.get(key)
     if hit is None or hit[0] is not hn.model:
         hit = _PER_MODEL[key] = (hn.model, cls(hn))
     return hit[1]
-
-
-def _load_model(hn) -> _LoadModel:
-    return _per_model(_LoadModel, hn)
-
-
-def _all_level_loads(hn) -> _AllLevelLoads:
-    return _per_model(_AllLevelLoads, hn)
 
 
 def _planar(hn) -> _Planar:
@@ -502,17 +483,18 @@ class _Evaluation:
 
     @cached_property
     def _samples(self) -> dict:
-        """Every stage asked for: kinematics and energies as whole-array planar kinematics (`_Planar`, the
-        chain's geometry and inertias as Pinocchio's model holds them), the joint wrenches from one
-        Pinocchio RNEA per sample."""
+        """Every stage asked for: kinematics, energies and (rigid chain) joint wrenches as whole-array planar
+        kinematics and Newton-Euler (`_Planar`, the chain's geometry and inertias as Pinocchio's model holds
+        them); hn_pin.translation's joint wrenches from one Pinocchio RNEA call on all samples."""
         chain, needs = self.chain, self.needs
         loads, head_acc, energy = "loads" in needs, "head_acc" in needs, "energy" in needs
         pos = "pos" in needs or head_acc
+        acc = head_acc or (loads and self.irot is None)  # the rigid chain's wrenches take the accelerations
         out, kin = {}, None
-        if pos or energy:
+        if pos or energy or acc:
             pl = _planar(chain.hn)
             trans = None if self.irot is None else (self.dq, self.dv, self.da if head_acc else None)
-            kin = pl.kinematics(self.qb, self.vb, self.ab, self.qn, self.vn, self.an if head_acc else None, trans)
+            kin = pl.kinematics(self.qb, self.vb, self.ab, self.qn, self.vn, self.an if acc else None, trans)
         if pos:
             out["pos"], out["rot"] = {}, {}
             for f in ("t1", "head_cg", "oc"):
@@ -530,20 +512,24 @@ class _Evaluation:
         return out
 
     def _wrenches(self, kin=None) -> dict:
-        """upper, lower, t1 -> (n, 3) sagittal wrench (Fx, Fz, My): Pinocchio's RNEA on all samples at once
-        (`_LoadModel`); the lower one moved to T1's origin and turned into T1's axes for t1. kin: the planar
-        kinematics of the samples, if the caller has them (`_Planar.kinematics`, accelerations or not)."""
+        """upper, lower, t1 -> (n, 3) sagittal wrench (Fx, Fz, My) at _LOAD_JOINTS: Newton-Euler on the planar
+        kinematics (`_Planar.section_wrenches`; hn_pin.translation's model: Pinocchio's RNEA on all samples
+        at once, `_FullLoads`); the lower one moved to T1's origin and turned into T1's axes for t1. kin: the
+        planar kinematics of the samples, if the caller has them (`_Planar.kinematics`; with accelerations
+        for the rigid chain)."""
         if self.irot is None:
-            lm = _load_model(self.chain.hn)
-            f = lm.wrenches(self.qb, self.vb, self.ab, self.qn, self.vn, self.an)
-            (tx, tz), th0 = lm.t_lower, lm.th0_lower
+            pl = _planar(self.chain.hn)
+            if kin is None or kin["al"] is None:
+                kin = pl.kinematics(self.qb, self.vb, self.ab, self.qn, self.vn, self.an)
+            f = pl.section_wrenches(kin, _load_joints(len(pl.th0)))
+            (tx, tz), th0 = pl.t[0], pl.th0[0]
         else:  # hn_pin.translation's model: its prismatic joints' forces, turned into the upper bodies' axes
             lm = _full_loads(self.chain.hn)
             g = lm.forces(self.q, self.v, np.hstack([self.ab, self.af]))[:, lm.nb:]
             L = lm.levels
             fx, fz = rotate_y(-self.qn, g[:, L[:, 0]], g[:, L[:, 1]])
             f = np.stack([fx, fz, g[:, L[:, 2]]], axis=-1).transpose(1, 0, 2)  # (8, n, 3)
-            f = f[_LoadModel.split_joints(len(f))]  # the rows _LoadModel gives
+            f = f[_load_joints(len(f))]  # the rows of the rigid chain's wrenches
             th0 = lm.th0_lower
             dx, dz = rotate_y(th0, self.dq[:, 0, 0], self.dq[:, 0, 1])  # the C7-T1 centre moved, T1 axes
             tx, tz = lm.t_lower[0] + dx, lm.t_lower[1] + dz
@@ -555,8 +541,8 @@ class _Evaluation:
         return {"upper": upper, "lower": lower, "t1": t1}
 
     def _contact_wrenches(self, kin=None) -> np.ndarray:
-        """(2, n, 3): the head-chest contact's force on the head as the sections of the joints _LoadModel
-        splits (C7-T1, OC) see it, (Fx, Fz) in the body above the joint's frame and My about the joint's
+        """(2, n, 3): the head-chest contact's force on the head as the sections of _LOAD_JOINTS (C7-T1, OC)
+        see it, (Fx, Fz) in the body above the joint's frame and My about the joint's
         centre: the part of the RNEA's wrench of the motion that the chest, not the neck, supplies."""
         c = self.contact
         pitch = self.qb[:, 2]
@@ -567,7 +553,7 @@ class _Evaluation:
         if kin is None:  # the bodies' angles and origins: the same with or without accelerations
             trans = None if self.irot is None else (self.dq, self.dv, None)
             kin = pl.kinematics(self.qb, self.vb, self.ab, self.qn, self.vn, None, trans)
-        split = _LoadModel.split_joints(len(pl.th0))
+        split = _load_joints(len(pl.th0))
         out = np.empty((len(split), len(self.t), 3))
         for i, k in enumerate(split):  # body k, above split joint k: its origin is the joint's centre
             ox, oz = kin["o"][k][:, 0], kin["o"][k][:, 1]

@@ -256,8 +256,8 @@ def test_each_channel_alone_equals_the_full_set(cadaver_rear):
 
 def test_only_the_work_asked_for_is_done(cadaver_rear, monkeypatch):
     """Angles and head kinematics need no Pinocchio pass per sample at all (whole-array planar kinematics);
-    accelerations one RNEA and one CRBA per sample unless the integrator gave them; loads one parallel RNEA
-    call for all samples."""
+    accelerations one RNEA and one CRBA per sample unless the integrator gave them; loads no Pinocchio call
+    beyond the accelerations' (Newton-Euler on the planar kinematics)."""
     import hn_pin.channels as chn
     chain, traj = cadaver_rear
     short = Trajectory(traj.t[:20], traj.q[:20], traj.v[:20])
@@ -277,11 +277,11 @@ def test_only_the_work_asked_for_is_done(cadaver_rear, monkeypatch):
     assert calls == {"rnea": 20, "crba": 20, "forwardKinematics": 0, "rneaInParallel": 0}  # the head's acceleration needs a_n
     compute(chain, short, [C["head_alpha"]])  # neck accelerations: one RNEA and one CRBA per sample
     assert calls == {"rnea": 40, "crba": 40, "forwardKinematics": 0, "rneaInParallel": 0}
-    compute(chain, short, [C["upper_fx"]])  # and one parallel RNEA call for the wrenches
-    assert calls == {"rnea": 60, "crba": 60, "forwardKinematics": 0, "rneaInParallel": 1}
+    compute(chain, short, [C["upper_fx"]])  # the wrenches: the accelerations' passes only
+    assert calls == {"rnea": 60, "crba": 60, "forwardKinematics": 0, "rneaInParallel": 0}
     given = Trajectory(short.t, short.q, short.v, a=np.zeros_like(short.q))  # the integrator's accelerations
-    compute(chain, given, [C["head_alpha"], C["head_ax"], C["head_x"]])
-    assert calls == {"rnea": 60, "crba": 60, "forwardKinematics": 0, "rneaInParallel": 1}
+    compute(chain, given, [C["head_alpha"], C["head_ax"], C["head_x"], C["upper_my"]])
+    assert calls == {"rnea": 60, "crba": 60, "forwardKinematics": 0, "rneaInParallel": 0}
 
 
 def test_unknown_codes_are_refused_by_name(cadaver_rear):
@@ -448,18 +448,32 @@ def test_transfer_refuses_bad_points_and_missing_channels(frontal_run):
         transfer_t1_load({k: v for k, v in ch.items() if k != T1_LOAD["MOY"]}, (0.0, 0.01))
 
 
-def test_the_two_joint_load_model_equals_the_all_level_one_at_its_joints(frontal_run, hn):
-    """The channels' load model splits only C7-T1 and OC into planar joints (the levels the channels load);
-    the translation study's splits all eight. Pinocchio's RNEA on each gives the same wrench at those two
-    joints (the joints between carry no extra mass or motion), to round-off."""
+def test_newton_euler_wrenches_equal_pinocchio_rnea_at_every_joint(frontal_run, hn):
+    """The load channels' wrenches (Newton-Euler of the bodies above a joint on the planar kinematics) against
+    Pinocchio's RNEA, one sample at a time: data.f at every neck joint, the lower body's wrench on the upper
+    one in the upper body's joint frame (Fx, Fz, My). Arbitrary neck accelerations (both algorithms are
+    exact for any), a pitched, accelerating T1, the sled metres from the origin: equal to rounding."""
     from hn_pin import channels as chn
     chain, traj, _ = frontal_run
     k = slice(None, None, 25)
     t, qn, vn = traj.t[k], traj.q[k], traj.v[k]
-    an = np.random.default_rng(2).standard_normal(qn.shape) * 50.0  # any accelerations: RNEA is exact for all
-    qb, vb, ab = chain.base.sample(t)                               # a pitched, accelerating T1
-    two = chn._load_model(hn).wrenches(qb, vb, ab, qn, vn, an)
-    every = chn._all_level_loads(hn).wrenches(qb, vb, ab, qn, vn, an)
-    assert two.shape == (2, t.size, 3) and every.shape == (len(NECK_JOINTS), t.size, 3)
-    scale = np.max(np.abs(every[[0, -1]]), axis=(1, 2), keepdims=True)
-    np.testing.assert_allclose(two, every[[0, -1]], rtol=0, atol=1e-11 * scale.max())
+    an = np.random.default_rng(2).standard_normal(qn.shape) * 50.0
+    qb, vb, ab = chain.base.sample(t)
+    qb = qb + np.array([3.0, 0.5, 0.0])  # positions metres away: the moments must not lose digits to them
+    ne = chn._section_wrenches(hn, qb, vb, ab, qn, vn, an)
+    assert ne.shape == (len(NECK_JOINTS), t.size, 3)
+    model, data = hn.model, hn.model.createData()
+    ids = [hn.joint_ids[j] for j in NECK_JOINTS]
+    ref = np.empty_like(ne)
+    for i in range(t.size):
+        pin.rnea(model, data, np.concatenate([qb[i], qn[i]]), np.concatenate([vb[i], vn[i]]),
+                 np.concatenate([ab[i], an[i]]))
+        for r, j in enumerate(ids):
+            f = data.f[j]
+            ref[r, i] = f.linear[0], f.linear[2], f.angular[1]
+    scale = np.max(np.abs(ref))
+    assert scale > 100.0  # the loads are not trivially small
+    np.testing.assert_allclose(ne, ref, rtol=0, atol=1e-11 * scale)
+    rows = chn._load_joints(len(NECK_JOINTS))
+    assert rows == [0, len(NECK_JOINTS) - 1]  # the channels' C7-T1 and OC
+    np.testing.assert_allclose(chn._section_wrenches(hn, qb, vb, ab, qn, vn, an, rows), ne[rows], rtol=0, atol=0)

@@ -6,8 +6,8 @@ The rigid rotational model (hn-pin's default) is run through :mod:`hn_pin.runner
 (volunteer set) and Stemper 2004 rear impact 2.6 m/s (cadaver set), exactly as pipelines.frontal and
 pipelines.cadaver run them. For every intervertebral joint the force the upper body exerts on the lower one
 (hn-pin's neck-load convention: Fz > 0 tension, Fx > 0 the upper body drives the lower one anteriorly) is
-taken from Pinocchio's RNEA on the planar-joint load model of :mod:`hn_pin.channels` (``_AllLevelLoads``, the
-same computation as the neck-load channels) and expressed in the *joint frame of the lower body*: the frame
+taken from the Newton-Euler wrenches of :mod:`hn_pin.channels` (``_section_wrenches``, the same computation
+as the neck-load channels, equal to Pinocchio's RNEA at every joint) and expressed in the *joint frame of the lower body*: the frame
 fixed to the lower body at the joint centre whose axes are the upper body's at q = 0 (the disc frame; x
 shear, z axial).
 
@@ -117,8 +117,8 @@ def joint_loads(setup, run, hn: HeadNeck) -> tuple[np.ndarray, np.ndarray, np.nd
     """At every output sample of the run, each joint's force and its frame's pitch.
 
     Returns (F, rel, ground): F (n, 8, 2) the force (N) the upper body exerts on the lower one at the joint
-    centre, components (x shear, z axial) in the lower body's joint frame (Pinocchio RNEA on the planar-joint
-    load model of hn_pin.channels, turned from the upper body's axes by the joint angle); rel, ground (n, 8)
+    centre, components (x shear, z axial) in the lower body's joint frame (hn_pin.channels' Newton-Euler
+    wrenches, equal to Pinocchio's RNEA, turned from the upper body's axes by the joint angle); rel, ground (n, 8)
     the pitch (rad, flexion +) of that joint frame relative to T1 and in the ground. Joints torso to head
     (hn_pin.names.LEVELS order).
     """
@@ -137,9 +137,9 @@ def joint_loads(setup, run, hn: HeadNeck) -> tuple[np.ndarray, np.ndarray, np.nd
 def loads_at(hn: HeadNeck, qb, vb, ab, qn, vn, an) -> np.ndarray:
     """(n, 8, 2) each joint's force (N) the upper body exerts on the lower one, (x shear, z axial) in the
     lower body's joint frame, at the states given (base qb, vb, ab (n, 3); neck qn, vn, an (n, 8)):
-    Pinocchio's RNEA on hn_pin.channels' planar-joint load model gives the lower body's force on the upper
-    one in the upper body's axes; negated and turned by the joint angle."""
-    f = chn._all_level_loads(hn).wrenches(qb, vb, ab, qn, vn, an)  # (8, n, 3): lower on upper, upper body's axes
+    hn_pin.channels' Newton-Euler wrenches give the lower body's force on the upper one in the upper body's
+    axes; negated and turned by the joint angle."""
+    f = chn._section_wrenches(hn, qb, vb, ab, qn, vn, an)  # (8, n, 3): lower on upper, upper body's axes
     fx, fz = rotate_y(np.asarray(qn, float).T, -f[:, :, 0], -f[:, :, 1])
     return np.stack([fx.T, fz.T], axis=-1)
 
@@ -360,7 +360,8 @@ def write_report(results: dict, path: Path, part_b_scores: dict | None = None) -
                f"{k.compression / 1e3:g}") for label, k in STIFFNESS.items()]
     txt = ["# Translational compliance between the vertebrae: how large could it be? (issue 11, item 6)", "",
            "Written by `python -m validation.translation` (module docstring: the method). The rigid rotational "
-           "model's joint forces (Pinocchio RNEA on the planar-joint load model of hn_pin.channels), turned into "
+           "model's joint forces (Newton-Euler of the bodies above each joint, hn_pin.channels; equal to Pinocchio's "
+           "RNEA), turned into "
            "quasi-static deflections d = F/k in each joint's lower-body frame, carried to the head through the "
            "chain above (first order: forces and rotations of the rigid run), re-scored with the pipeline's own "
            "ISO/TS 18571 rating. Forces: the upper body's on the lower one, x shear (+ anterior), z axial "
