@@ -204,6 +204,15 @@ def _rot_y(phi) -> np.ndarray:
     return R
 
 
+def _turn(cs, x, z, back: bool = False):
+    """rotate_y by the angle whose (cos, sin) is cs (back: by minus it), from the cosine and sine that
+    _Planar.kinematics computed once per body: the same products and sums as hn_pin.planar.rotate_y."""
+    c, s = cs
+    if back:
+        return c * x - s * z, s * x + c * z
+    return c * x + s * z, -s * x + c * z
+
+
 def _xz3(p) -> np.ndarray:
     """(n, 2) x-z vectors -> (n, 3) with y = 0 (the sagittal plane)."""
     out = np.zeros(p.shape[:-1] + (3,))
@@ -259,13 +268,16 @@ class _Planar:
 
     def kinematics(self, qb, vb, ab, qn, vn, an=None, trans=None) -> dict:
         """Each body's angle phi, rate w, angular acceleration al (n,) and origin position o, velocity vo,
-        acceleration ao (n, 2), as lists indexed by body (-1 T1, 0..7 neck); al and ao only with an.
+        acceleration ao (n, 2), as lists indexed by body (-1 T1, 0..7 neck); al and ao only with an; cs
+        each body's (cos phi, sin phi), computed once for every use (:func:`_turn`).
         trans: for hn_pin.translation's model, (d, dv, da) (n, 8, 2) each level's translation (m) along its
         lower body's joint frame and its rates (da None without an)."""
         phi, w, o, vo = [qb[:, 2]], [vb[:, 2]], [qb[:, :2]], [vb[:, :2]]
         al, ao = ([ab[:, 2]], [ab[:, :2]]) if an is not None else (None, None)
+        cs = []
         for k in range(len(self.th0)):
-            r = np.stack(rotate_y(phi[-1], *self.t[k]), axis=-1)
+            cs.append((np.cos(phi[-1]), np.sin(phi[-1])))
+            r = np.stack(_turn(cs[-1], *self.t[k]), axis=-1)
             if trans is not None:  # the translation, along the lower body's joint frame (pitch psi)
                 psi = phi[-1] + self.th0[k]
                 r = r + np.stack(rotate_y(psi, trans[0][:, k, 0], trans[0][:, k, 1]), axis=-1)
@@ -281,13 +293,15 @@ class _Planar:
                 al.append(al[-1] + an[:, k])
             phi.append(phi[-1] + self.th0[k] + qn[:, k])
             w.append(w[-1] + vn[:, k])
+        cs.append((np.cos(phi[-1]), np.sin(phi[-1])))
         # index -1 is T1: rotate the lists so that body k sits at k (0..7) and T1 at -1
         rot = lambda x: None if x is None else x[1:] + x[:1]  # noqa: E731
-        return {"phi": rot(phi), "w": rot(w), "al": rot(al), "o": rot(o), "vo": rot(vo), "ao": rot(ao)}
+        return {"phi": rot(phi), "w": rot(w), "al": rot(al), "o": rot(o), "vo": rot(vo), "ao": rot(ao),
+                "cs": rot(cs)}
 
     def point(self, kin, j, t, with_acc: bool):
         """Position, velocity and (with_acc) acceleration (n, 2) of the point at offset t (x, z) of body j."""
-        r = np.stack(rotate_y(kin["phi"][j], *t), axis=-1)
+        r = np.stack(_turn(kin["cs"][j], *t), axis=-1)
         wr = np.stack([r[:, 1], -r[:, 0]], axis=-1)
         w = kin["w"][j][:, None]
         p, v = kin["o"][j] + r, kin["vo"][j] + w * wr
@@ -306,7 +320,7 @@ class _Planar:
         n = len(o_t1)
         Fx, Fz, M, above = 0.0, 0.0, 0.0, {}
         for j in range(len(self.mass) - 1, -1, -1):  # head down to C7: each joint's bodies above it
-            rx, rz = rotate_y(kin["phi"][j], *self.lever[j])  # origin to centre of mass, ground axes
+            rx, rz = _turn(kin["cs"][j], *self.lever[j])  # origin to centre of mass, ground axes
             w2, al, o, ao = kin["w"][j] ** 2, kin["al"][j], kin["o"][j], kin["ao"][j]
             m = self.mass[j]
             fx = m * (ao[:, 0] + al * rz - w2 * rx - self.g[0])  # m (a_G - g), as _Planar.point's a_G
@@ -319,7 +333,7 @@ class _Planar:
         for i, k in enumerate(split):
             Fx, Fz, M = above[k]
             dx, dz = kin["o"][k][:, 0] - o_t1[:, 0], kin["o"][k][:, 1] - o_t1[:, 1]
-            out[i, :, 0], out[i, :, 1] = rotate_y(-kin["phi"][k], Fx, Fz)
+            out[i, :, 0], out[i, :, 1] = _turn(kin["cs"][k], Fx, Fz, back=True)
             out[i, :, 2] = M - (dz * Fx - dx * Fz)
         return out
 
@@ -545,19 +559,18 @@ class _Evaluation:
         see it, (Fx, Fz) in the body above the joint's frame and My about the joint's
         centre: the part of the RNEA's wrench of the motion that the chest, not the neck, supplies."""
         c = self.contact
-        pitch = self.qb[:, 2]
-        fx, fz = rotate_y(pitch, c[:, 0] * c[:, 3], c[:, 0] * c[:, 4])  # the force, ground axes
-        cx, cz = rotate_y(pitch, c[:, 8], c[:, 9])
-        cx, cz = cx + self.qb[:, 0], cz + self.qb[:, 1]  # the chin centre it acts through, ground frame
         pl = _planar(self.chain.hn)
         if kin is None:  # the bodies' angles and origins: the same with or without accelerations
             trans = None if self.irot is None else (self.dq, self.dv, None)
             kin = pl.kinematics(self.qb, self.vb, self.ab, self.qn, self.vn, None, trans)
+        fx, fz = _turn(kin["cs"][-1], c[:, 0] * c[:, 3], c[:, 0] * c[:, 4])  # the force, ground axes (T1's pitch)
+        cx, cz = _turn(kin["cs"][-1], c[:, 8], c[:, 9])
+        cx, cz = cx + self.qb[:, 0], cz + self.qb[:, 1]  # the chin centre it acts through, ground frame
         split = _load_joints(len(pl.th0))
         out = np.empty((len(split), len(self.t), 3))
         for i, k in enumerate(split):  # body k, above split joint k: its origin is the joint's centre
             ox, oz = kin["o"][k][:, 0], kin["o"][k][:, 1]
-            ux, uz = rotate_y(-kin["phi"][k], fx, fz)
+            ux, uz = _turn(kin["cs"][k], fx, fz, back=True)
             out[i] = np.stack([ux, uz, (cz - oz) * fx - (cx - ox) * fz], axis=-1)
         return out
 
