@@ -10,7 +10,7 @@ turned to the ground frame with the pitch history first: a_ground = R_y(pitch) a
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -68,6 +68,8 @@ class BaseMotion:
     z: Piecewise
     pitch: Piecewise
     source: str = "T1 motion"
+    #: the last sample()'s time grid and arrays (read-only): a batch's runs share one motion and one grid
+    _last: tuple = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def t0(self) -> float:
@@ -87,9 +89,17 @@ class BaseMotion:
         return q, v, a
 
     def sample(self, t):
-        """Arrays (q_b, v_b, a_b), each of shape (len(t), 3)."""
+        """Arrays (q_b, v_b, a_b), each of shape (len(t), 3), read-only: the same grid as the last call's (the
+        channels of a batch's runs on one T1 motion) returns the same arrays, not a new evaluation."""
         t = np.asarray(t, dtype=float)
-        return tuple(np.stack([f(t, d) for f in (self.x, self.z, self.pitch)], axis=-1) for d in (0, 1, 2))
+        last = self._last
+        if last is not None and last[0].shape == t.shape and np.array_equal(last[0], t):
+            return last[1]
+        out = tuple(np.stack([f(t, d) for f in (self.x, self.z, self.pitch)], axis=-1) for d in (0, 1, 2))
+        for a in out:
+            a.flags.writeable = False
+        self._last = (t.copy(), out)
+        return out
 
     @classmethod
     def still(cls, pitch: float = 0.0, t_end: float = 1.0) -> "BaseMotion":
