@@ -68,7 +68,7 @@ class BaseMotion:
     z: Piecewise
     pitch: Piecewise
     source: str = "T1 motion"
-    #: the last sample()'s time grid and arrays (read-only): a batch's runs share one motion and one grid
+    #: the last sample()'s time grid, curves and arrays: a batch's runs share one motion and one grid
     _last: tuple = field(default=None, init=False, repr=False, compare=False)
 
     @property
@@ -89,17 +89,15 @@ class BaseMotion:
         return q, v, a
 
     def sample(self, t):
-        """Arrays (q_b, v_b, a_b), each of shape (len(t), 3), read-only: the same grid as the last call's (the
-        channels of a batch's runs on one T1 motion) returns the same arrays, not a new evaluation."""
+        """Arrays (q_b, v_b, a_b), each of shape (len(t), 3). The same grid as the last call's (the channels of
+        a batch's runs on one T1 motion) gives copies of that call's arrays, not a new spline evaluation."""
         t = np.asarray(t, dtype=float)
-        last = self._last
-        if last is not None and last[0].shape == t.shape and np.array_equal(last[0], t):
-            return last[1]
-        out = tuple(np.stack([f(t, d) for f in (self.x, self.z, self.pitch)], axis=-1) for d in (0, 1, 2))
-        for a in out:
-            a.flags.writeable = False
-        self._last = (t.copy(), out)
-        return out
+        fs, last = (self.x, self.z, self.pitch), self._last
+        if (last is None or any(a is not b for a, b in zip(fs, last[1])) or last[0].shape != t.shape
+                or not np.array_equal(last[0], t)):
+            out = tuple(np.stack([f(t, d) for f in fs], axis=-1) for d in (0, 1, 2))
+            last = self._last = (t.copy(), fs, out)
+        return tuple(a.copy() for a in last[2])
 
     @classmethod
     def still(cls, pitch: float = 0.0, t_end: float = 1.0) -> "BaseMotion":

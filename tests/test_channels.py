@@ -477,3 +477,18 @@ def test_newton_euler_wrenches_equal_pinocchio_rnea_at_every_joint(frontal_run, 
     rows = chn._load_joints(len(NECK_JOINTS))
     assert rows == [0, len(NECK_JOINTS) - 1]  # the channels' C7-T1 and OC
     np.testing.assert_allclose(chn._section_wrenches(hn, qb, vb, ab, qn, vn, an, rows), ne[rows], rtol=0, atol=0)
+
+
+def test_base_samples_are_reused_only_for_the_same_grid_and_curves():
+    """BaseMotion.sample gives the last grid's values again (copies: a caller may write into them) and
+    evaluates anew for another grid or once a curve is replaced."""
+    t = np.linspace(0.0, 0.2, 201)
+    base = BaseMotion.from_positions(t, 0.1 * t ** 2, 0.0 * t, 0.3 * t)
+    q1, v1, a1 = base.sample(t)
+    q1[:] = np.nan  # the caller's own copy
+    q2, v2, a2 = base.sample(t.copy())
+    assert np.allclose(q2[:, 0], 0.1 * t ** 2, atol=1e-12) and np.allclose(v2[:, 2], 0.3)
+    half = t[::2]
+    assert base.sample(half)[0].shape == (half.size, 3)
+    base.z = BaseMotion.from_positions(t, 0.0 * t, 0.05 + 0.0 * t, 0.0 * t).z
+    assert np.allclose(base.sample(t)[0][:, 1], 0.05)
