@@ -301,12 +301,20 @@ class _Planar:
 
     def point(self, kin, j, t, with_acc: bool):
         """Position, velocity and (with_acc) acceleration (n, 2) of the point at offset t (x, z) of body j."""
-        r = np.stack(_turn(kin["cs"][j], *t), axis=-1)
-        wr = np.stack([r[:, 1], -r[:, 0]], axis=-1)
-        w = kin["w"][j][:, None]
-        p, v = kin["o"][j] + r, kin["vo"][j] + w * wr
-        a = kin["ao"][j] + kin["al"][j][:, None] * wr - w ** 2 * r if with_acc else None
-        return p, v, a
+        r, v, a = self._point_parts(kin, j, t, with_acc)
+        p = kin["o"][j] + np.stack(r, axis=-1)
+        return p, np.stack(v, axis=-1), (np.stack(a, axis=-1) if with_acc else None)
+
+    def _point_parts(self, kin, j, t, with_acc: bool):
+        """:meth:`point` as x and z component arrays (n,), and the point's offset from the body's origin
+        (ground axes) in place of its position: (rx, rz), (vx, vz), (ax, az) (None without with_acc)."""
+        rx, rz = _turn(kin["cs"][j], *t)
+        w, vo = kin["w"][j], kin["vo"][j]
+        v = (vo[:, 0] + w * rz, vo[:, 1] - w * rx)  # v_o + w (y x r), y x r = (r_z, -r_x)
+        if not with_acc:
+            return (rx, rz), v, None
+        al, ao, w2 = kin["al"][j], kin["ao"][j], w ** 2
+        return (rx, rz), v, (ao[:, 0] + al * rz - w2 * rx, ao[:, 1] - al * rx - w2 * rz)
 
     def section_wrenches(self, kin, split) -> np.ndarray:
         """(len(split), n, 3): at each neck joint k of `split` (0 C7-T1 ... 7 OC), the wrench (Fx, Fz, My) the
@@ -320,14 +328,12 @@ class _Planar:
         n = len(o_t1)
         Fx, Fz, M, above = 0.0, 0.0, 0.0, {}
         for j in range(len(self.mass) - 1, -1, -1):  # head down to C7: each joint's bodies above it
-            rx, rz = _turn(kin["cs"][j], *self.lever[j])  # origin to centre of mass, ground axes
-            w2, al, o, ao = kin["w"][j] ** 2, kin["al"][j], kin["o"][j], kin["ao"][j]
-            m = self.mass[j]
-            fx = m * (ao[:, 0] + al * rz - w2 * rx - self.g[0])  # m (a_G - g), as _Planar.point's a_G
-            fz = m * (ao[:, 1] - al * rx - w2 * rz - self.g[1])
+            (rx, rz), _, (ax, az) = self._point_parts(kin, j, self.lever[j], with_acc=True)  # the centre of mass
+            m, o = self.mass[j], kin["o"][j]
+            fx, fz = m * (ax - self.g[0]), m * (az - self.g[1])  # m (a_G - g)
             cx, cz = o[:, 0] - o_t1[:, 0] + rx, o[:, 1] - o_t1[:, 1] + rz  # the centre from T1's origin
             Fx, Fz = Fx + fx, Fz + fz
-            M = M + self.iyy[j] * al + cz * fx - cx * fz
+            M = M + self.iyy[j] * kin["al"][j] + cz * fx - cx * fz
             above[j] = (Fx, Fz, M)
         out = np.empty((len(split), n, 3))
         for i, k in enumerate(split):
