@@ -3,7 +3,7 @@ HIC window search, each with the same recursion, floating-point operations and t
 (:func:`hn_pin.iso18571._dtw_chunk`, some 20x slower per pair; :func:`hn_pin.criteria.hic_windows`, ~10x).
 
 Used for batches (a sweep, the batch scorer) and wherever numba is started already (a process that has
-simulated: :func:`hn_pin.iso18571.numba_started`), where numba's start-up in a new process (its import and
+simulated: :func:`hn_pin.iso18571.compiled_kernels`), where numba's start-up in a new process (its import and
 loading the cached machine code, ~0.5 s) is paid; the compiled code is cached on disk (``cache=True``: next
 to this file, or numba's user cache folder when that is not writable), so it is compiled once per
 installation, not per process. The tests check that both forms give the same warping paths and the same HIC

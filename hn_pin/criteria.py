@@ -105,12 +105,9 @@ def hic(t, a_res, max_window=0.015):
         raise CriteriaError("max_window is shorter than one sample step")
     ag = a / G
     cum = np.concatenate(([0.0], np.cumsum(0.5 * (ag[1:] + ag[:-1]) * h)))  # integral from t[0], g.s
-    from .iso18571 import numba_started
-    if numba_started():  # the compiled form of the same loop (hn_pin._jit), ~10x faster, where numba runs
-        from ._jit import hic_windows as search
-    else:
-        search = hic_windows
-    best, i1, i2 = search(cum, h, kmax)
+    from .iso18571 import compiled_kernels
+    compiled = compiled_kernels()  # the same loop compiled (hn_pin._jit), ~10x faster, where numba runs already
+    best, i1, i2 = (compiled.hic_windows if compiled is not None else hic_windows)(cum, h, kmax)
     return float(best), float(t[i1]), float(t[i2])
 
 

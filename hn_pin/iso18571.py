@@ -231,13 +231,13 @@ def _chunk_cells(pairs):
 
 #: Pairs from which :func:`_dtw_paths` uses the compiled kernel (hn_pin._jit) in a process where numba has
 #: not started: its start-up (~0.5 s) against ~20 ms saved per pair of 0.3 s at 10 kHz. Where numba runs
-#: already (the process has simulated or filtered: :func:`numba_started`), loading the cached DTW
+#: already (the process has simulated or filtered: :func:`_numba_started`), loading the cached DTW
 #: costs some 10 ms and the compiled kernel is taken for any number of pairs.
 JIT_MIN_PAIRS = 32
 _compiled = [None]
 
 
-def numba_started() -> bool:
+def _numba_started() -> bool:
     """Whether this process has loaded machine code of hn-pin's compiled kernels (a numba dispatcher of
     hn_pin.kernels or hn_pin.j211 with an overload): numba's start-up is then paid."""
     for name in ("hn_pin.kernels", "hn_pin.j211"):
@@ -247,13 +247,19 @@ def numba_started() -> bool:
     return False
 
 
-def _jit_kernel(n_pairs: int):
-    """The compiled kernels (module hn_pin._jit) if loaded already or worth loading for n_pairs pairs,
-    else None."""
-    if _compiled[0] is None and (n_pairs >= JIT_MIN_PAIRS or numba_started()):
+def compiled_kernels(worth_loading: bool = False):
+    """The compiled kernels of the rating and the criteria (module hn_pin._jit) if loaded already, if numba
+    runs already (:func:`_numba_started`) or if the caller finds them worth loading, else None (the caller
+    takes its numpy form)."""
+    if _compiled[0] is None and (worth_loading or _numba_started()):
         from . import _jit as compiled
         _compiled[0] = compiled
     return _compiled[0]
+
+
+def _jit_kernel(n_pairs: int):
+    """compiled_kernels for the DTW of n_pairs pairs: worth loading from JIT_MIN_PAIRS pairs."""
+    return compiled_kernels(n_pairs >= JIT_MIN_PAIRS)
 
 
 def _dtw_paths(pairs, jit: bool | None = None):

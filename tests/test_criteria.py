@@ -71,8 +71,9 @@ def test_hic_equals_every_start_evaluated(kind, compiled, rng, monkeypatch):
     evaluating every start, also where equal means tie (plateaus, a constant, zero); in both forms of the
     search, numpy's (bit for bit) and the compiled one that a process running numba takes (hn_pin._jit:
     the same window; the value to 2 ulp, as its pow is the C library's and numpy's may be a SIMD one)."""
+    import hn_pin._jit as kernels
     import hn_pin.iso18571 as iso
-    monkeypatch.setattr(iso, "numba_started", lambda: compiled)
+    monkeypatch.setattr(iso, "compiled_kernels", lambda worth_loading=False: kernels if compiled else None)
     t = np.arange(1500) * 1e-4
     a = {"random": rng.uniform(0, 500, t.size), "plateaus": np.round(rng.uniform(0, 4, t.size)) * G,
          "zero": np.zeros(t.size), "constant": np.full(t.size, 123.0),
