@@ -531,16 +531,14 @@ class _Evaluation:
             out["wrench"] = self._wrenches(kin)
         return out
 
-    def _wrenches(self, kin=None) -> dict:
+    def _wrenches(self, kin) -> dict:
         """upper, lower, t1 -> (n, 3) sagittal wrench (Fx, Fz, My) at _LOAD_JOINTS: Newton-Euler on the planar
         kinematics (`_Planar.section_wrenches`; hn_pin.translation's model: Pinocchio's RNEA on all samples
         at once, `_FullLoads`); the lower one moved to T1's origin and turned into T1's axes for t1. kin: the
-        planar kinematics of the samples, if the caller has them (`_Planar.kinematics`; with accelerations
-        for the rigid chain)."""
+        samples' planar kinematics as `_samples` made them (with accelerations for the rigid chain; None for
+        hn_pin.translation's model when no other stage needed them)."""
         if self.irot is None:
             pl = _planar(self.chain.hn)
-            if kin is None or kin["al"] is None:
-                kin = pl.kinematics(self.qb, self.vb, self.ab, self.qn, self.vn, self.an)
             f = pl.section_wrenches(kin, _load_joints(len(pl.th0)))
             (tx, tz), th0 = pl.t[0], pl.th0[0]
         else:  # hn_pin.translation's model: its prismatic joints' forces, turned into the upper bodies' axes
