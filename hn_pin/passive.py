@@ -58,14 +58,16 @@ EMG does grow with the acceleration of graded impacts (Kumar S., Ferrari R., Nar
 Int J Crashworthiness 9:599: 4.5 to 13.9 m/s^2; Kumar, Ferrari, Narayan 2005, J NeuroEng Rehabil 2:11: 4.0
 to 13.0 m/s^2), but already to 30-60 % of the maximal voluntary EMG at about 13 m/s^2, so a real reflex
 likely saturates far below NBDL's 285 m/s^2: the proportional law up to the identification case's stimulus
-is hn-pin's assumption, for lower-severity runs to test. It acts where hn_pin.runner builds the run (the
-frontal and cadaver pipelines, pipelines.run, sweeps, identification); pipelines.rear and pipelines.rebound
-build the seed's scenarios themselves and run the reflex full. Through the runner, a rear volunteer run of a
-few m/s^2 would keep little reflex (A = 0.09 at the seed's 27 m/s^2 sled; there the head-T1 extension would
-be 25.3 deg, against 13.2 deg with the full reflex), an extrapolation as uncertain as the full frontal
-reflex it replaces. Without the key the reflex is full at every severity, the seed's law. A is fixed for the
-run from its whole pulse: for crash pulses, whose peak comes before or about the reflex's onset (NBDL: the
-peak at 0.087 s, the excitation from 0.098 s), a simplification of a running stimulus.
+is hn-pin's assumption, for lower-severity runs to test. It acts in every run of a set that has the key:
+those hn_pin.runner builds (the frontal and cadaver pipelines, pipelines.run, sweeps, identification) and the
+seed's scenarios pipelines.rear and pipelines.rebound, which build their pulses themselves and scale each
+pulse's reflex by that pulse's stimulus (`Damping.for_pulse`; the rebound's brake and rear impact each
+clock their own reflex). So a rear volunteer run of a few m/s^2 keeps little reflex: A = 0.093 at the seed's
+27 m/s^2 sled (26.6 m/s^2 along T1's x), where the head-T1 extension peaks at 25.3 deg, against 13.2 deg
+with the full reflex; an extrapolation as uncertain as the full frontal reflex it replaces. Without the key
+the reflex is full at every severity, the seed's law. A is fixed per pulse from its whole record: for crash
+pulses, whose peak comes before or about the reflex's onset (NBDL: the peak at 0.087 s, the excitation from
+0.098 s), a simplification of a running stimulus.
 
 Active-muscle stiffness (optional [muscle] section; volunteer sets only): a linear rotational spring about
 the initial posture theta_ref, the same at every joint, whose stiffness follows the damping's reflex
@@ -312,6 +314,13 @@ class Damping:
                              "expected a run driven by a T1 acceleration (or a set without reflex_full_at)")
         return replace(self, amplitude=min(1.0, float(peak) / self.full_at))
 
+    def for_pulse(self, start: float, a) -> "Damping":
+        """The law for one pulse of a run: its profile clocked from `start` (s, `delayed`) and its reflex
+        scaled by the pulse's stimulus (`reflex_stimulus` of `a`, the pulse's T1 acceleration samples on the
+        axis that clocks the reflex, m/s^2; `for_stimulus`). A run of several pulses takes one such law per
+        pulse (pipelines.rebound: the envelope of the brake's and the rear impact's)."""
+        return self.delayed(start).for_stimulus(reflex_stimulus(a))
+
     def level(self, t):
         """Reflex activation level in [0, 1]: the trapezoid's shape (0 before t_onset, 1 while held), or
         for "activation" the closed-form first-order activation a(t) (module docstring); always 0 for a
@@ -334,6 +343,12 @@ class Damping:
             return self.c_passive if np.ndim(t) == 0 else np.full(np.shape(t), self.c_passive)
         c = self.c_passive + (self.c_active - self.c_passive) * np.asarray(self.level(t))
         return float(c) if c.ndim == 0 else c
+
+
+def reflex_stimulus(a) -> float:
+    """A pulse's reflex stimulus (m/s^2): the peak magnitude of its T1 acceleration samples `a` on the axis
+    that clocks the reflex (`Damping.for_stimulus`)."""
+    return float(np.max(np.abs(np.asarray(a, float))))
 
 
 def activation_level(s, duration, tau_rise, tau_decay):

@@ -34,7 +34,7 @@ from .j211 import cfc_filter
 from .model import HeadNeck, load_model
 from .motion import BaseMotion, from_acceleration, from_position
 from .names import BODIES, LEVELS, level
-from .passive import DEFAULT_CADAVER, DEFAULT_VOLUNTEER, load_passive
+from .passive import DEFAULT_CADAVER, DEFAULT_VOLUNTEER, load_passive, reflex_stimulus
 from .planar import rotate_y
 from .scores import Band, Curve, Polygon, Response, score_responses, score_runs
 from .simulation import simulate_run
@@ -272,7 +272,7 @@ def build(case: Case | None, kind: str, *, params=None, dt: float = 1e-4, t1_ang
             except DataError:  # no T1 acceleration: a set that scales its reflex by one says so (for_stimulus)
                 a = None
         settings["reflex_clock_start_s"] = float(reflex)
-        settings["reflex_stimulus_m_s2"] = None if a is None else float(np.max(np.abs(a)))
+        settings["reflex_stimulus_m_s2"] = None if a is None else reflex_stimulus(a)
         passive = case_reflex(passive, settings)
         settings["reflex_amplitude"] = passive.damping_law.amplitude  # 1: the full reflex (passive.Damping)
     if case is None:

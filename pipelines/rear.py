@@ -8,7 +8,8 @@ public): the sled reaches the damper at 1.722 m/s rearward and leaves at 0.527 m
 27 m/s^2, so the pulse is a half-sine of 27 m/s^2 whose area is the velocity change 2.249 m/s (0.131 s),
 along the rails (10 deg to the horizontal, rising to the front), with no T1 rotation relative to the sled:
 T1 is taken to move with the rigid seat. The chain starts in the neutral posture pitched with the sled
-(T1 at -10 deg, the seatback's 20 deg recline taken up below T1), held by muscle tone; volunteer damping.
+(T1 at -10 deg, the seatback's 20 deg recline taken up below T1), held by muscle tone; volunteer damping, its reflex clocked from the pulse's start and, for a set with
+reflex_full_at, scaled by the pulse's stimulus (T1's peak x acceleration) as hn_pin.runner scales a case's.
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from hn_pin.scores import Response, print_scores, score_responses
 from hn_pin.criteria import summary as criteria
 from hn_pin.model import load_model
 from hn_pin.motion import BaseMotion
-from hn_pin.passive import DEFAULT_VOLUNTEER, load_passive
+from hn_pin.passive import DEFAULT_VOLUNTEER, load_passive, reflex_stimulus
 from hn_pin.simulation import simulate_run
 
 from .common import check_output, check_steps, finish, main_guard, output, parser, report_warnings, view
@@ -39,8 +40,14 @@ def run_rear(params=None, dt=1e-4):
     source = ("seed 5.3 sled figures: half-sine 27 m/s^2, delta-v 2.249 m/s along 10 deg rails, "
               "T1 moving with the seat")
     incline = np.radians(SLED["incline_deg"])
-    base = BaseMotion.along_line(t, rear_pulse(t), incline, -incline, source)
-    run = simulate_run(base, load_passive(params or DEFAULT_VOLUNTEER), dt=dt, tone=True, hn=hn)
+    a = rear_pulse(t)
+    base = BaseMotion.along_line(t, a, incline, -incline, source)
+    passive = load_passive(params or DEFAULT_VOLUNTEER)
+    ax = np.cos(incline) * a  # T1's x acceleration: clocks the reflex and is its stimulus, as in hn_pin.runner
+    damping = passive.damping_law.for_pulse(0.0, ax)
+    run = simulate_run(base, passive.with_damping(damping), dt=dt, tone=True, hn=hn)
+    run.settings.update(reflex_clock_start_s=0.0, reflex_stimulus_m_s2=reflex_stimulus(ax),
+                        reflex_amplitude=damping.amplitude)
     return hn, run
 
 

@@ -6,7 +6,8 @@ forward) followed by the rear impact of pipelines.rear, in one run; compared wit
 A car, not the inclined lab sled: T1 upright and moving along the ground x axis. The brake pulse is a
 trapezoid: -9.81 m/s^2 reached in 0.1 s, held 0.4 s, released over 0.1 s (0-0.6 s); the rear pulse (the
 seed's sled figures, hn_pin.pulses.rear_pulse, as in pipelines.rear) starts at 0.6 s. Muscle tone on; volunteer damping whose reflex
-is triggered by each pulse (the damping is the larger of the two reflex profiles). The three runs (both
+is triggered by each pulse (the damping is the larger of the two reflex profiles), each scaled by its own
+pulse's stimulus for a set with reflex_full_at (hn_pin.passive.Damping.for_pulse; run.json's reflex_pulses). The three runs (both
 phases, brake only, rear only) share the time axis, so their curves overlay directly.
 """
 from __future__ import annotations
@@ -23,7 +24,7 @@ from hn_pin.criteria import summary as criteria
 from hn_pin.model import load_model
 from hn_pin.names import GRAVITY
 from hn_pin.motion import BaseMotion
-from hn_pin.passive import DEFAULT_VOLUNTEER, ReflexEnvelope, load_passive
+from hn_pin.passive import DEFAULT_VOLUNTEER, ReflexEnvelope, load_passive, reflex_stimulus
 from hn_pin.plots import time_plot
 from hn_pin.simulation import simulate_run
 
@@ -48,17 +49,20 @@ def brake_pulse(t):
 def run_phases(params=None, dt=1e-4):
     hn = load_model()
     passive = load_passive(params or DEFAULT_VOLUNTEER)
-    d = passive.damping_law
     t = pulses.grid(DURATION)
-    cases = {
-        "both": (brake_pulse(t) + rear_pulse(t, REAR_START), ReflexEnvelope(d, d.delayed(REAR_START))),
-        "brake_only": (brake_pulse(t), d),
-        "rear_only": (rear_pulse(t, REAR_START), d.delayed(REAR_START)),
-    }
+    pulse = {"brake": (0.0, brake_pulse(t)), "rear": (REAR_START, rear_pulse(t, REAR_START))}
+    # each pulse clocks its own reflex, scaled by its own stimulus (passive.Damping.for_pulse)
+    reflex = {p: passive.damping_law.for_pulse(start, a) for p, (start, a) in pulse.items()}
     runs = {}
-    for name, (a, damping) in cases.items():
+    for name, on in (("both", ("brake", "rear")), ("brake_only", ("brake",)), ("rear_only", ("rear",))):
+        a = sum(pulse[p][1] for p in on)
         base = BaseMotion.along_line(t, a, source=f"rebound scenario, {name.replace('_', ' ')}")
-        runs[name] = simulate_run(base, replace(passive, damping_law=damping), dt=dt, tone=True, hn=hn)
+        damping = reflex[on[0]] if len(on) == 1 else ReflexEnvelope(*(reflex[p] for p in on))
+        run = simulate_run(base, replace(passive, damping_law=damping), dt=dt, tone=True, hn=hn)
+        run.settings["reflex_pulses"] = {p: {"reflex_clock_start_s": pulse[p][0],
+                                             "reflex_stimulus_m_s2": reflex_stimulus(pulse[p][1]),
+                                             "reflex_amplitude": reflex[p].amplitude} for p in on}
+        runs[name] = run
     return hn, runs
 
 

@@ -100,9 +100,11 @@ def test_rear_and_rebound_run_and_report_unscored(tmp_path):
     b = json.loads((tmp_path / "b" / "scores.json").read_text())
     assert set(b["phases"]) == {"both", "brake_only", "rear_only"}
     both, brake = b["phases"]["both"]["peaks"], b["phases"]["brake_only"]["peaks"]
-    # the brake phase is the same motion in both runs (flexion first); the rear impact then loads the
+    # the brake flexes the head during the brake (the combined run's brake phase is the brake-only run:
+    # test_reflex_severity), and the combined run flexes at least as far; the rear impact then loads the
     # upper neck in extension, which braking alone never does as much
-    assert both["head_t1_angle"]["max"] == pytest.approx(brake["head_t1_angle"]["max"], rel=0.05)
+    assert 0.0 < brake["head_t1_angle"]["t_max_s"] < rebound.REAR_START
+    assert both["head_t1_angle"]["max"] >= brake["head_t1_angle"]["max"] * (1 - 0.05)
     assert both["upper_my"]["min"] < brake["upper_my"]["min"] - 1.0
     assert (tmp_path / "b" / "plots" / "upper_my.png").is_file()
 

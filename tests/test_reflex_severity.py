@@ -151,10 +151,35 @@ def test_pipelines_identify_writes_the_stimulus_of_its_case_and_its_set_rates_as
     assert json.loads((tmp_path / "r" / "scores.json").read_text())["iso18571_mean"] == rep["best_score"]
 
 
-def test_the_seeds_rear_scenario_builds_its_own_run_and_keeps_the_full_reflex(tmp_path):
-    """pipelines.rear (like pipelines.rebound) builds its run without hn_pin.runner, so reflex_full_at does not
-    act there, as hn_pin/passive.py and params/README.md say: the run is the set's without the key."""
+def test_the_seeds_rear_scenario_scales_its_reflex_by_its_own_pulse(tmp_path):
+    """pipelines.rear builds its pulse itself and scales the reflex as hn_pin.runner does: its stimulus is the
+    peak of T1's x acceleration, the seed's 27 m/s^2 half-sine along rails inclined 10 deg; the weaker reflex
+    lets the head extend further than the full reflex (the set without reflex_full_at)."""
     from pipelines import rear
+    full_at = load_toml(DEFAULT_VOLUNTEER)["damping"]["reflex_full_at"]["value"]
     _, run = rear.run_rear(dt=1e-4)
+    peak = 27.0 * math.cos(math.radians(10.0))
+    assert run.settings["reflex_stimulus_m_s2"] == pytest.approx(peak, rel=1e-3)  # the grid samples the crest
+    assert run.settings["reflex_amplitude"] == pytest.approx(peak / full_at, rel=1e-3)
     _, full = rear.run_rear(neck.without_reflex_scaling(DEFAULT_VOLUNTEER, tmp_path), dt=1e-4)
-    np.testing.assert_array_equal(run.channels[C["head_t1_angle"]], full.channels[C["head_t1_angle"]])
+    assert full.settings["reflex_amplitude"] == 1.0
+    assert np.min(run.channels[C["head_t1_angle"]]) < np.min(full.channels[C["head_t1_angle"]]) - math.radians(5.0)
+
+
+def test_the_rebound_scales_each_pulses_reflex_by_that_pulse_alone():
+    """pipelines.rebound: the brake and the rear impact each clock their own reflex, scaled by their own peak
+    (1 g and 27 m/s^2). So the combined run is the brake-only run until the rear pulse starts (nothing of the
+    later, stronger pulse acts earlier), and differs after it."""
+    from pipelines import rebound
+    full_at = load_toml(DEFAULT_VOLUNTEER)["damping"]["reflex_full_at"]["value"]
+    _, runs = rebound.run_phases(dt=1e-4)
+    both = runs["both"].settings["reflex_pulses"]
+    assert both["brake"]["reflex_amplitude"] == pytest.approx(9.80665 / full_at, rel=1e-9)
+    assert both["rear"]["reflex_amplitude"] == pytest.approx(27.0 / full_at, rel=1e-3)
+    assert both["rear"]["reflex_clock_start_s"] == rebound.REAR_START
+    assert runs["brake_only"].settings["reflex_pulses"] == {"brake": both["brake"]}
+    t = runs["both"].t
+    before = t < rebound.REAR_START
+    y_both, y_brake = (runs[k].channels[C["head_t1_angle"]] for k in ("both", "brake_only"))
+    np.testing.assert_array_equal(y_both[before], y_brake[before])
+    assert np.max(np.abs(y_both[~before] - y_brake[~before])) > math.radians(10.0)
