@@ -124,6 +124,18 @@ def _no_dask_log_after_signal(record) -> bool:
     return signalled() is None
 
 
+#: Dask settings of the local cluster a sweep or an identification starts (hn_pin's runs are CPU-bound Python
+#: and compiled code on a few cores, so Dask's periodic monitors compete with them): the workers' statistical
+#: profiler off (it samples each worker thread's stack every 10 ms, for the dashboard's profile page), and the
+#: event-loop health check (every 20 ms), the system monitor (500 ms) and the memory monitor (100 ms) of the
+#: scheduler, the nannies and the workers at 1-5 s. Measured on 2 cores (256-run demo sweep, 3 runs each way):
+#: the main process (scheduler, nannies, client) used 0.46-0.88 s of CPU during the tasks with Dask's defaults,
+#: 0.15-0.18 s with these. A scheduler given by --scheduler keeps its own settings.
+LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+                        "distributed.admin.system-monitor.interval": "5s",
+                        "distributed.worker.memory.monitor-interval": "5s"}
+
+
 def local_cluster_options() -> dict:
     """The keyword arguments of distributed.LocalCluster for the local cluster a sweep or an identification
     starts, after :func:`quiet_dask`: its dashboard on any free loopback port (never a warning that 8787 is

@@ -37,8 +37,9 @@ from hn_pin import sweep as sw
 from hn_pin.cases import parse_reference
 from hn_pin.io import data_root
 
-from .common import (Parser, check_case_steps, check_output, connect_scheduler, local_cluster_options, main_guard, output,
-                     positive_int, scheduler_address, user_path, write_json)
+from .common import (LOCAL_CLUSTER_CONFIG, Parser, check_case_steps, check_output, connect_scheduler,
+                     local_cluster_options, main_guard, output, positive_int, scheduler_address, user_path,
+                     write_json)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -138,7 +139,7 @@ def client_for(args):
     if method == "fork":
         warm_up()
         _worker_signals_after_fork()
-    with dask.config.set({"distributed.worker.multiprocessing-method": method}):
+    with dask.config.set({"distributed.worker.multiprocessing-method": method, **LOCAL_CLUSTER_CONFIG}):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                                **local_cluster_options())
     return Client(cluster), cluster, f"local ({n} worker processes, {cluster.scheduler_address})"

@@ -13,6 +13,8 @@ from hn_pin import channels as chn
 from hn_pin import sweep as sw
 from hn_pin.passive import DEFAULT_CADAVER, DEFAULT_VOLUNTEER, load_passive
 from pipelines import sweep as cli
+from pipelines.common import LOCAL_CLUSTER_CONFIG
+from pipelines.sweep import client_for
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -283,3 +285,26 @@ def test_the_readme_warm_up_command_runs():
     p = subprocess.run([sys.executable, "-m", "hn_pin.warm"], cwd=REPO, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     assert p.stdout.startswith("hn-pin kernels ready in ") and "cache: " in p.stdout
+
+
+def _cluster_settings():
+    import dask
+    return {k: dask.config.get(k) for k in LOCAL_CLUSTER_CONFIG}
+
+
+def test_the_local_cluster_runs_without_dasks_periodic_monitors():
+    """The local cluster a sweep starts (client_for) has LOCAL_CLUSTER_CONFIG in its workers and its
+    scheduler: the workers' 10 ms stack profiler off and the 20-500 ms monitors slowed, which competed with the
+    runs for the 2 cores (docs/performance.md). Under pytest the workers are spawned, so the settings must
+    reach a new interpreter too, not only a forked one."""
+    import argparse
+    client, cluster, _ = client_for(argparse.Namespace(scheduler=None, workers=1))
+    try:
+        assert list(client.run(_cluster_settings).values()) == [LOCAL_CLUSTER_CONFIG]
+        # the scheduler and the nannies live in this process and read the settings when they were made
+        for server in (cluster.scheduler, *cluster.workers.values()):
+            calls = server.periodic_callbacks
+            assert (calls["tick"].callback_time, calls["monitor"].callback_time) == (1000, 5000), server
+    finally:
+        client.close()
+        cluster.close()
