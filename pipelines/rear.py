@@ -8,8 +8,9 @@ public): the sled reaches the damper at 1.722 m/s rearward and leaves at 0.527 m
 27 m/s^2, so the pulse is a half-sine of 27 m/s^2 whose area is the velocity change 2.249 m/s (0.131 s),
 along the rails (10 deg to the horizontal, rising to the front), with no T1 rotation relative to the sled:
 T1 is taken to move with the rigid seat. The chain starts in the neutral posture pitched with the sled
-(T1 at -10 deg, the seatback's 20 deg recline taken up below T1), held by muscle tone; volunteer damping, its reflex clocked from the pulse's start and, for a set with
-reflex_full_at, scaled by the pulse's stimulus (T1's peak x acceleration) as hn_pin.runner scales a case's.
+(T1 at -10 deg, the seatback's 20 deg recline taken up below T1), held by muscle tone; volunteer damping,
+its reflex clocked from the pulse's start and, for a set with reflex_full_at, scaled by the pulse's stimulus
+(T1's peak x acceleration) as hn_pin.runner scales a case's.
 """
 from __future__ import annotations
 

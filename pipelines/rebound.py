@@ -5,10 +5,11 @@ forward) followed by the rear impact of pipelines.rear, in one run; compared wit
 
 A car, not the inclined lab sled: T1 upright and moving along the ground x axis. The brake pulse is a
 trapezoid: -9.81 m/s^2 reached in 0.1 s, held 0.4 s, released over 0.1 s (0-0.6 s); the rear pulse (the
-seed's sled figures, hn_pin.pulses.rear_pulse, as in pipelines.rear) starts at 0.6 s. Muscle tone on; volunteer damping whose reflex
-is triggered by each pulse (the damping is the larger of the two reflex profiles), each scaled by its own
-pulse's stimulus for a set with reflex_full_at (hn_pin.passive.Damping.for_pulse; run.json's reflex_pulses). The three runs (both
-phases, brake only, rear only) share the time axis, so their curves overlay directly.
+seed's sled figures, hn_pin.pulses.rear_pulse, as in pipelines.rear) starts at 0.6 s. Muscle tone on;
+volunteer damping whose reflex is triggered by each pulse (the damping is the larger of the two reflex
+profiles), each scaled by its own pulse's stimulus for a set with reflex_full_at
+(hn_pin.passive.Damping.for_pulse; run.json's reflex_pulses). The three runs (both phases, brake only, rear
+only) share the time axis, so their curves overlay directly.
 """
 from __future__ import annotations
 
