@@ -51,15 +51,23 @@ def test_agrees_with_radau_with_the_calibrated_volunteer_set(hn):
     assert np.degrees(np.max(np.abs(traj.q.sum(1) - q_ref.sum(1)))) < 0.05
 
 
+@pytest.fixture(scope="module")
+def order_reference(hn, cadaver):
+    """The convergence test's chain and its Radau answer (0-0.2 s, every 2 ms): the costly part, the same for
+    every Jacobian refresh, so made once. rtol 1e-10: against a reference at 1e-11 the three step sizes'
+    errors (1.1e-4, 3.0e-5, 8.2e-6 rad) and their orders agree to 2e-6 (at 1e-9: 3e-5), while the
+    reference takes two thirds of the time."""
+    chain = frontal_chain(hn, cadaver)
+    return chain, radau(chain, 0.2, np.linspace(0, 0.2, 101), rtol=1e-10)[0]
+
+
 @pytest.mark.parametrize("jacobian_every", [1, 4])
-def test_error_falls_at_second_order_as_the_step_halves(hn, cadaver, jacobian_every):
+def test_error_falls_at_second_order_as_the_step_halves(order_reference, jacobian_every):
     """ROS2 is second order, also with a Jacobian refreshed only every few steps (a W-method). The pulse
     takes the joints into their end-of-range stage (stiffer, its stiffness only C0 in the angle), where the
     error reaches its asymptotic order at steps of 0.2 ms and below."""
-    chain = frontal_chain(hn, cadaver)
+    chain, q_ref = order_reference
     steps = [2e-4, 1e-4, 5e-5]
-    t_out = np.linspace(0, 0.2, 101)
-    q_ref, _ = radau(chain, 0.2, t_out, rtol=1e-11)
     errors = []
     for dt in steps:
         traj = simulate(chain, np.zeros(8), np.zeros(8), 0.2, dt=dt, output_dt=2e-3, jacobian_every=jacobian_every)
