@@ -722,13 +722,14 @@ def compute(chain, traj, codes=None) -> dict[str, np.ndarray]:
                                f"hn_pin.channels.CHANNELS, e.g. {REGISTRY[0].code!r}")
         chosen = [_BY_CODE[c] for c in codes if c in _BY_CODE]
     mus = getattr(getattr(chain, "forces", None), "muscles", None)
+    names = mus.names() if mus is not None else ()
+    missing = missing_muscle_code(codes, names) if codes is not None else None
+    if missing is not None:  # refused before any channel is computed
+        raise ChannelError(f"channel {missing!r}: the run has no such muscle (its muscles' channels: "
+                           f"{', '.join(list(muscle_codes(names))[:3]) or 'none, it has no muscles'} ...)")
     extra = {}
     if mus is not None and (codes is None or any(is_muscle_code(c) for c in codes)):
         extra = _muscle_channels(chain, traj)
-    missing = missing_muscle_code(codes, mus.names() if mus is not None else ()) if codes is not None else None
-    if missing is not None:
-        raise ChannelError(f"channel {missing!r}: the run has no such muscle (its muscles' channels: "
-                           f"{', '.join(list(extra)[:3]) or 'none, it has no muscles'} ...)")
     ev = _Evaluation(chain, traj, _stages(chosen))
     out = {}
     for c in chosen:

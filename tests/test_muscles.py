@@ -253,3 +253,24 @@ def test_a_bad_muscles_section_names_the_file_and_key(tmp_path, edit, message):
     bad.write_text(text.replace(edit[0], edit[1], 1))
     with pytest.raises(ParamError, match=message):
         load_passive(bad)
+
+
+def test_a_muscle_channel_the_run_lacks_is_refused_before_any_channel_is_computed(hn, muscle_set, monkeypatch):
+    """compute() on a run with muscles, asked for a code shaped as a muscle's but of no muscle of the run: one
+    ChannelError naming the code and the run's muscle channels, before the muscles' channels (the costly
+    part) are evaluated."""
+    import hn_pin.channels as chn
+    from hn_pin.dynamics import Chain
+    t = pulses.grid(0.02)
+    base = BaseMotion.along_line(t, pulses.half_sine(t, 0.0, -100.0, -5.0))
+    run = simulate_run(base, muscle_set, dt=1e-4, output_dt=1e-3, hn=hn, muscles="active", with_channels=False)
+    chain = Chain(hn, run.forces, base, run.tone)
+    first = next(iter(chn.muscle_codes(run.forces.muscles.names())))
+    bad = first[:6] + "ZZZZ" + first[10:]
+    assert chn.is_muscle_code(bad)
+
+    def not_now(*_):
+        raise AssertionError("the muscle channels were computed before the code was refused")
+    monkeypatch.setattr(chn, "_muscle_channels", not_now)
+    with pytest.raises(chn.ChannelError, match=f"channel '{bad}': the run has no such muscle .*{first}"):
+        chn.compute(chain, run.traj, [chn.C["head_x"], bad])
