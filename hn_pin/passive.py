@@ -314,12 +314,12 @@ class Damping:
                              "expected a run driven by a T1 acceleration (or a set without reflex_full_at)")
         return replace(self, amplitude=min(1.0, float(peak) / self.full_at))
 
-    def for_pulse(self, start: float, a) -> "Damping":
+    def for_pulse(self, start: float, stimulus: float | None) -> "Damping":
         """The law for one pulse of a run: its profile clocked from `start` (s, `delayed`) and its reflex
-        scaled by the pulse's stimulus (`reflex_stimulus` of `a`, the pulse's T1 acceleration samples on the
-        axis that clocks the reflex, m/s^2; `for_stimulus`). A run of several pulses takes one such law per
-        pulse (pipelines.rebound: the envelope of the brake's and the rear impact's)."""
-        return self.delayed(start).for_stimulus(reflex_stimulus(a))
+        scaled by the pulse's stimulus (m/s^2, `reflex_stimulus` of its T1 acceleration; `for_stimulus`).
+        hn_pin.runner.case_reflex applies it to a case's one pulse; a run of several pulses takes one such law
+        per pulse (pipelines.rebound: the envelope of the brake's and the rear impact's)."""
+        return self.delayed(start).for_stimulus(stimulus)
 
     def level(self, t):
         """Reflex activation level in [0, 1]: the trapezoid's shape (0 before t_onset, 1 while held), or

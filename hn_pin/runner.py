@@ -40,9 +40,9 @@ from .scores import Band, Curve, Polygon, Response, score_responses, score_runs
 from .simulation import simulate_run
 from .torso import head_relative_to_torso
 
-__all__ = ["KINDS", "Kind", "Setup", "build", "channel_code", "check_direction", "display", "embedded_base", "kind_of",
-           "head_point_acceleration", "needed_codes", "prepare", "pulse_start", "responses", "score", "score_many",
-           "simulate"]
+__all__ = ["KINDS", "Kind", "Setup", "build", "case_reflex", "channel_code", "check_direction", "display",
+           "embedded_base", "head_point_acceleration", "kind_of", "needed_codes", "prepare", "pulse_start",
+           "responses", "score", "score_many", "simulate"]
 
 NO_DATA = "no test data given (--data/--case)"
 DEG, MM = float(np.degrees(1.0)), 1e3
@@ -294,7 +294,7 @@ def case_reflex(passive, settings: dict):
     start = settings.get("reflex_clock_start_s")
     if start is None:
         return passive
-    return passive.with_damping(passive.damping_law.delayed(start).for_stimulus(settings.get("reflex_stimulus_m_s2")))
+    return passive.with_damping(passive.damping_law.for_pulse(start, settings.get("reflex_stimulus_m_s2")))
 
 
 def check_windows(case: Case, spec: Spec, specs: dict, t0: float, t_end: float) -> None:

@@ -27,6 +27,7 @@ from hn_pin.criteria import summary as criteria
 from hn_pin.model import load_model
 from hn_pin.motion import BaseMotion
 from hn_pin.passive import DEFAULT_VOLUNTEER, load_passive, reflex_stimulus
+from hn_pin.runner import case_reflex
 from hn_pin.simulation import simulate_run
 
 from .common import check_output, check_steps, finish, main_guard, output, parser, report_warnings, view
@@ -43,12 +44,11 @@ def run_rear(params=None, dt=1e-4):
     incline = np.radians(SLED["incline_deg"])
     a = rear_pulse(t)
     base = BaseMotion.along_line(t, a, incline, -incline, source)
-    passive = load_passive(params or DEFAULT_VOLUNTEER)
-    ax = np.cos(incline) * a  # T1's x acceleration: clocks the reflex and is its stimulus, as in hn_pin.runner
-    damping = passive.damping_law.for_pulse(0.0, ax)
-    run = simulate_run(base, passive.with_damping(damping), dt=dt, tone=True, hn=hn)
-    run.settings.update(reflex_clock_start_s=0.0, reflex_stimulus_m_s2=reflex_stimulus(ax),
-                        reflex_amplitude=damping.amplitude)
+    # the reflex clocked from the pulse's start, its stimulus T1's x acceleration: as hn_pin.runner.build does
+    reflex = {"reflex_clock_start_s": 0.0, "reflex_stimulus_m_s2": reflex_stimulus(np.cos(incline) * a)}
+    passive = case_reflex(load_passive(params or DEFAULT_VOLUNTEER), reflex)
+    run = simulate_run(base, passive, dt=dt, tone=True, hn=hn)
+    run.settings.update(reflex, reflex_amplitude=passive.damping_law.amplitude)
     return hn, run
 
 

@@ -52,8 +52,9 @@ def run_phases(params=None, dt=1e-4):
     passive = load_passive(params or DEFAULT_VOLUNTEER)
     t = pulses.grid(DURATION)
     pulse = {"brake": (0.0, brake_pulse(t)), "rear": (REAR_START, rear_pulse(t, REAR_START))}
+    stimulus = {p: reflex_stimulus(a) for p, (_, a) in pulse.items()}
     # each pulse clocks its own reflex, scaled by its own stimulus (passive.Damping.for_pulse)
-    reflex = {p: passive.damping_law.for_pulse(start, a) for p, (start, a) in pulse.items()}
+    reflex = {p: passive.damping_law.for_pulse(start, stimulus[p]) for p, (start, _) in pulse.items()}
     runs = {}
     for name, on in (("both", ("brake", "rear")), ("brake_only", ("brake",)), ("rear_only", ("rear",))):
         a = sum(pulse[p][1] for p in on)
@@ -61,7 +62,7 @@ def run_phases(params=None, dt=1e-4):
         damping = reflex[on[0]] if len(on) == 1 else ReflexEnvelope(*(reflex[p] for p in on))
         run = simulate_run(base, replace(passive, damping_law=damping), dt=dt, tone=True, hn=hn)
         run.settings["reflex_pulses"] = {p: {"reflex_clock_start_s": pulse[p][0],
-                                             "reflex_stimulus_m_s2": reflex_stimulus(pulse[p][1]),
+                                             "reflex_stimulus_m_s2": stimulus[p],
                                              "reflex_amplitude": reflex[p].amplitude} for p in on}
         runs[name] = run
     return hn, runs
