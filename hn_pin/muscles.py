@@ -35,6 +35,17 @@ IRC-19-79; Happee R. et al. 2017, J Biomech 58:203; in Ólafsdóttir's form with
 gains and one activation command per direction for the muscles of that direction). A muscle's direction is
 the sign of its moment arm summed over the levels it spans at the neutral posture (a flexor: > 0).
 
+**Reflex severity** (optional ``reflex_full_at``, m/s^2): the lumped reflex's severity law
+(hn_pin.passive.reflex_amplitude), A = min(1, peak / reflex_full_at) for the run's stimulus (the peak T1
+acceleration of its pulse, applied with the case's reflex clock by hn_pin.runner.case_reflex), scales the
+reflex's excitation above rest: u = a_rest + A min(1, vestibular + stretch). A = 1 (no key, or a stimulus at
+or above it) is the law above. The shipped set does not use it. Without it the identified reflex saturates
+(full excitation of the extensors) at every NBDL severity, so the head's peak flexion grows almost in
+proportion to the pulse, where the volunteers' barely changes; with NBDL 15 g's stimulus the response is
+flat, but a 1 g brake then meets 3 % of the reflex and the head falls forward (validation/NECK.md shows
+both). Neck-muscle EMG nears saturation at about 1.3 g (hn_pin.passive's module docstring), which argues
+against the law's proportion at low severity.
+
 **Tone.** The rest activations a_rest hold the initial posture against gravity: a static optimisation, the
 least sum of squared activations that balances gravity and the passive forces at every joint, each
 activation within [a_min + cocontraction, 1] (``cocontraction``: the braced volunteer's baseline). What the
@@ -46,6 +57,7 @@ Units: SI (N, m, s, rad); activations and gains as stated per key.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -83,15 +95,22 @@ class Control:
     cocontraction: float = 0.0
     tone: str = "muscles"
     source: str = ""
+    #: the stimulus (m/s^2, the peak T1 acceleration of the run's pulse) at which the reflex is full; inf: full
+    #: at any severity ([muscles] reflex_full_at, optional)
+    full_at: float = math.inf
+    #: the reflex's amplitude for the run's stimulus (hn_pin.passive.PassiveJoints.for_stimulus): the reflex's
+    #: excitation above rest, capped at 1, times it
+    amplitude: float = 1.0
 
 
 def load_control(table, file) -> Control:
-    """A [muscles] section: model = "hill", tone ("muscles" | "joint", default "muscles") and every quantity
-    of :data:`CONTROL_KEYS`, each within its bounds; an unknown key, a wrong unit or a value out of bounds is
-    a ParamError naming the file and the key."""
+    """A [muscles] section: model = "hill", tone ("muscles" | "joint", default "muscles"), every quantity of
+    :data:`CONTROL_KEYS`, each within its bounds, and optionally reflex_full_at (m/s^2, > 0: the reflex's
+    severity scaling, module docstring); an unknown key, a wrong unit or a value out of bounds is a ParamError
+    naming the file and the key."""
     if not isinstance(table, dict):
         raise ParamError(f"{file}: [muscles]: expected a table")
-    check_keys(table, ("model", "tone") + tuple(k for k, *_ in CONTROL_KEYS), file, "muscles")
+    check_keys(table, ("model", "tone", "reflex_full_at") + tuple(k for k, *_ in CONTROL_KEYS), file, "muscles")
     model = field(table, "model", file, "muscles")
     if model != "hill":
         raise ParamError(f"{file}: [muscles] model: unknown model {model!r}; expected 'hill' (the Hill muscles of "
@@ -105,7 +124,11 @@ def load_control(table, file) -> Control:
         if not lo <= x <= hi:
             raise ParamError(f"{file}: [muscles] {key}: value {x} must be within [{lo:g}, {hi:g}] {unit}")
         v[key] = x
-    return Control(**v, tone=tone, source=str(file))
+    full_at = quantity(table, "reflex_full_at", "m/s^2", file, "muscles") if "reflex_full_at" in table else math.inf
+    if not 0.0 < full_at:
+        raise ParamError(f"{file}: [muscles] reflex_full_at: value {full_at} must be > 0 m/s^2 (the stimulus at "
+                         "which the reflex is full)")
+    return Control(**v, tone=tone, source=str(file), full_at=full_at)
 
 
 _DATA: dict = {}
@@ -227,6 +250,7 @@ class Muscles:
         ctl[K.C_KANG], ctl[K.C_KRATE], ctl[K.C_KLEN], ctl[K.C_KVEL] = c.k_angle, c.k_rate, c.k_length, c.k_velocity
         ctl[K.C_TACT], ctl[K.C_TDEACT] = d.activation_time_constant, d.deactivation_time_constant
         ctl[K.C_DT], ctl[K.C_AMIN], ctl[K.C_HREF] = dt, d.minimum_activation, self.head_rest
+        ctl[K.C_AMP] = c.amplitude
         xf += ctl
         xi[K.XI_OMOUT] = len(xf)
         xf += [0.0] * (3 * nm)

@@ -302,17 +302,13 @@ class Damping:
 
     def for_stimulus(self, peak: float | None) -> "Damping":
         """The law for a run whose stimulus (the peak T1 acceleration of its pulse, m/s^2) is `peak`: with a
-        finite `full_at`, the reflex's amplitude min(1, peak / full_at) (the excitation, hence the reflex
-        damping and stiffness above their passive values, in proportion to the stimulus, up to the full
-        reflex); else the law itself. `peak` None (no T1 acceleration in the run) with a finite `full_at`
-        is a ParamError."""
+        finite `full_at`, the reflex's amplitude min(1, peak / full_at) (`reflex_amplitude`: the excitation,
+        hence the reflex damping and stiffness above their passive values, in proportion to the stimulus, up
+        to the full reflex); else the law itself. `peak` None (no T1 acceleration in the run) with a finite
+        `full_at` is a ParamError."""
         if not math.isfinite(self.full_at) or self.model == "constant":
             return self
-        if peak is None or not (math.isfinite(peak) and peak >= 0.0):
-            raise ParamError(f"[damping] reflex_full_at = {self.full_at:g} m/s^2 scales the reflex by the peak T1 "
-                             f"acceleration of the run's pulse, but the run has {'none' if peak is None else peak}; "
-                             "expected a run driven by a T1 acceleration (or a set without reflex_full_at)")
-        return replace(self, amplitude=min(1.0, float(peak) / self.full_at))
+        return replace(self, amplitude=reflex_amplitude(self.full_at, peak, "damping"))
 
     def for_pulse(self, start: float, stimulus: float | None) -> "Damping":
         """The law for one pulse of a run: its profile clocked from `start` (s, `delayed`) and its reflex
@@ -349,6 +345,21 @@ def reflex_stimulus(a) -> float:
     """A pulse's reflex stimulus (m/s^2): the peak magnitude of its T1 acceleration samples `a` on the axis
     that clocks the reflex (`Damping.for_stimulus`)."""
     return float(np.max(np.abs(np.asarray(a, float))))
+
+
+def reflex_amplitude(full_at: float, peak: float | None, section: str) -> float:
+    """The reflex severity law (module docstring), the lumped reflex's ([damping]) and the Hill muscles'
+    ([muscles]) alike: min(1, peak / full_at) for a stimulus `peak` (m/s^2, `reflex_stimulus`), 1 for an
+    infinite `full_at` (a set without reflex_full_at: the reflex full at any severity). A finite `full_at`
+    with no stimulus (None: the run has no T1 acceleration) or a negative or non-finite one is a ParamError
+    naming [section] reflex_full_at."""
+    if not math.isfinite(full_at):
+        return 1.0
+    if peak is None or not (math.isfinite(peak) and peak >= 0.0):
+        raise ParamError(f"[{section}] reflex_full_at = {full_at:g} m/s^2 scales the reflex by the peak T1 "
+                         f"acceleration of the run's pulse, but the run has {'none' if peak is None else peak}; "
+                         "expected a run driven by a T1 acceleration (or a set without reflex_full_at)")
+    return min(1.0, float(peak) / full_at)
 
 
 def activation_level(s, duration, tau_rise, tau_decay):
@@ -468,6 +479,21 @@ class PassiveJoints:
     def damping(self, t):
         """Damping coefficient c(t) (N.m.s/rad), the same at every joint."""
         return self.damping_law(t)
+
+    def for_pulse(self, start: float, stimulus: float | None) -> "PassiveJoints":
+        """The set for one pulse of a run: its damping law's reflex clocked from `start` (s) and scaled by the
+        pulse's stimulus (m/s^2; `Damping.for_pulse`), and its Hill muscles' reflex scaled by the same stimulus
+        (`for_stimulus`). hn_pin.runner.case_reflex applies it to a case's pulse."""
+        return replace(self, damping_law=self.damping_law.for_pulse(start, stimulus)).for_stimulus(stimulus)
+
+    def for_stimulus(self, stimulus: float | None) -> "PassiveJoints":
+        """The set with its Hill muscles' reflex scaled by a run's stimulus (m/s^2): [muscles] reflex_full_at's
+        amplitude (`reflex_amplitude`; hn_pin.muscles.Control.amplitude); the set itself without muscles or
+        without reflex_full_at. The lumped reflex's own scaling is clocked with its pulse (`for_pulse`)."""
+        m = self.muscles
+        if m is None or not math.isfinite(m.full_at):
+            return self
+        return replace(self, muscles=replace(m, amplitude=reflex_amplitude(m.full_at, stimulus, "muscles")))
 
     def with_damping(self, damping) -> "PassiveJoints":
         """A copy with damping replaced: a Damping, or a number (constant, N.m.s/rad). The muscle stiffness

@@ -275,6 +275,8 @@ def build(case: Case | None, kind: str, *, params=None, dt: float = 1e-4, t1_ang
         settings["reflex_stimulus_m_s2"] = None if a is None else reflex_stimulus(a)
         passive = case_reflex(passive, settings)
         settings["reflex_amplitude"] = passive.damping_law.amplitude  # 1: the full reflex (passive.Damping)
+        if passive.muscles is not None:   # the Hill muscles' reflex, scaled alike ([muscles] reflex_full_at)
+            settings["muscle_reflex_amplitude"] = passive.muscles.amplitude
     if case is None:
         settings["note"] = "embedded default (no data given)"
     for name, (sp, why) in k.extra_unscored.items():
@@ -289,12 +291,12 @@ def build(case: Case | None, kind: str, *, params=None, dt: float = 1e-4, t1_ang
 def case_reflex(passive, settings: dict):
     """A parameter set with a volunteer case's reflex adjustments (`settings` of :func:`build`): its reflex
     clock (the profile delayed to ``reflex_clock_start_s``) and its stimulus (``reflex_stimulus_m_s2``, the
-    pulse's peak T1 acceleration, for a set that scales its reflex with it: passive.Damping.for_stimulus);
-    the set itself for a case without a reflex clock."""
+    pulse's peak T1 acceleration, for a set that scales its reflex with it, the lumped reflex's or the Hill
+    muscles': passive.PassiveJoints.for_pulse); the set itself for a case without a reflex clock."""
     start = settings.get("reflex_clock_start_s")
     if start is None:
         return passive
-    return passive.with_damping(passive.damping_law.for_pulse(start, settings.get("reflex_stimulus_m_s2")))
+    return passive.for_pulse(start, settings.get("reflex_stimulus_m_s2"))
 
 
 def check_windows(case: Case, spec: Spec, specs: dict, t0: float, t_end: float) -> None:

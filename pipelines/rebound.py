@@ -8,8 +8,9 @@ trapezoid: -9.81 m/s^2 reached in 0.1 s, held 0.4 s, released over 0.1 s (0-0.6 
 seed's sled figures, hn_pin.pulses.rear_pulse, as in pipelines.rear) starts at 0.6 s. Muscle tone on;
 volunteer damping whose reflex is triggered by each pulse (the damping is the larger of the two reflex
 profiles), each scaled by its own pulse's stimulus for a set with reflex_full_at
-(hn_pin.passive.Damping.for_pulse; run.json's reflex_pulses). The three runs (both phases, brake only, rear
-only) share the time axis, so their curves overlay directly.
+(hn_pin.passive.Damping.for_pulse; run.json's reflex_pulses). A Hill-muscle set's reflex, which acts
+throughout a run, is scaled by the run's strongest pulse (run.json's muscle_reflex). The three runs (both
+phases, brake only, rear only) share the time axis, so their curves overlay directly.
 """
 from __future__ import annotations
 
@@ -60,10 +61,16 @@ def run_phases(params=None, dt=1e-4):
         a = sum(pulse[p][1] for p in on)
         base = BaseMotion.along_line(t, a, source=f"rebound scenario, {name.replace('_', ' ')}")
         damping = reflex[on[0]] if len(on) == 1 else ReflexEnvelope(*(reflex[p] for p in on))
-        run = simulate_run(base, replace(passive, damping_law=damping), dt=dt, tone=True, hn=hn)
+        # a muscle set's reflex has one amplitude per run (its feedback runs throughout): the strongest pulse's
+        strongest = max(stimulus[p] for p in on)
+        run_set = replace(passive, damping_law=damping).for_stimulus(strongest)
+        run = simulate_run(base, run_set, dt=dt, tone=True, hn=hn)
         run.settings["reflex_pulses"] = {p: {"reflex_clock_start_s": pulse[p][0],
                                              "reflex_stimulus_m_s2": stimulus[p],
                                              "reflex_amplitude": reflex[p].amplitude} for p in on}
+        if run_set.muscles is not None:
+            run.settings["muscle_reflex"] = {"reflex_stimulus_m_s2": strongest,
+                                             "reflex_amplitude": run_set.muscles.amplitude}
         runs[name] = run
     return hn, runs
 

@@ -176,6 +176,56 @@ def test_the_reflex_acts_after_its_delay_with_first_order_activation(hn, muscle_
     assert np.max(np.abs(a[d:] - sol.y[0])) < 2e-3  # the exponential step's error at the start's tau
 
 
+@pytest.mark.parametrize("step, amplitude", [(3.0, 0.4), (0.3, 0.4), (3.0, 1.0)])
+def test_the_reflex_amplitude_scales_the_excitation_above_rest(hn, muscle_set, step, amplitude):
+    """A weaker stimulus's reflex ([muscles] reflex_full_at, Control.amplitude A): the extensors' excitation
+    is a0 + A min(1, k_angle x the pitch error), so their activation settles there (saturating and
+    proportional steps alike); A = 1 is min(1, a0 + k_angle x error)."""
+    c = replace(muscle_set.muscles, delay_vestibular=0.0, delay_stretch=0.5, k_angle=1.0, k_rate=0.0,
+                k_length=0.0, k_velocity=0.0, cocontraction=0.0, amplitude=amplitude)
+    f = Forces.of(replace(muscle_set, muscles=c), hn, False, "active").at_rest(hn.reference_posture(0.0))
+    xf, xi = f.kernel_arrays(1e-4)
+    nm, oa, osig, oinit = int(xi[K.XI_NM]), int(xi[K.XI_OACT]), int(xi[K.XI_OSIG]), int(xi[K.XI_OINIT])
+    ext = np.flatnonzero(f.muscles.roles(hn, f.muscles.kept()[0]) < 0)
+    a0 = np.array([xf[int(xi[K.XI_OMUS]) + K.MP * m + K.M_A0] for m in ext])
+    xf[osig:osig + 2 + 2 * nm] = xf[oinit:oinit + 2 + 2 * nm]
+    for i in range(4000):   # 0.4 s: some 20 rise time constants
+        xf[osig] = xf[oinit] + step
+        K.muscle_control(i, 0.0, 0.0, xf, xi)
+        K.muscle_advance(xf, xi)
+    want = np.minimum(1.0, a0 + amplitude * min(1.0, step)) if amplitude < 1 else np.minimum(1.0, a0 + step)
+    np.testing.assert_allclose(xf[oa + ext], want, rtol=0, atol=1e-6)
+
+
+def test_a_muscle_sets_reflex_full_at_loads_with_its_unit_and_scales_by_the_stimulus(tmp_path, muscle_set):
+    """[muscles] reflex_full_at (m/s^2, > 0, optional): PassiveJoints.for_stimulus gives the muscles the
+    amplitude min(1, stimulus / reflex_full_at); none, a wrong unit or a non-physical value is refused."""
+    import math
+    import shutil
+
+    shutil.copy(PARAMS_DIR / "springs_identified.toml", tmp_path / "springs_identified.toml")
+    text = MUSCLE_SET.read_text()
+    text = "\n".join(line for line in text.splitlines() if not line.startswith("reflex_full_at"))
+    bare = tmp_path / "bare.toml"
+    bare.write_text(text)
+    assert math.isinf(load_passive(bare).muscles.full_at) and load_passive(bare).for_stimulus(None).muscles.amplitude == 1
+    def with_key(line):
+        p = tmp_path / "m.toml"
+        p.write_text(text.replace("\n[muscles]\n", f"\n[muscles]\n{line}\n", 1))
+        return p
+    ok = load_passive(with_key('reflex_full_at = { value = 200.0, unit = "m/s^2", source = "t" }'))
+    assert ok.muscles.full_at == 200.0
+    assert ok.for_stimulus(50.0).muscles.amplitude == 0.25 and ok.for_stimulus(400.0).muscles.amplitude == 1.0
+    assert ok.for_stimulus(50.0).damping_law == ok.damping_law   # the joint damping is not the reflex's
+    with pytest.raises(ParamError, match=r"\[muscles\] reflex_full_at = 200 m/s\^2.*none"):
+        ok.for_stimulus(None)
+    for line, words in (('reflex_full_at = { value = 0.0, unit = "m/s^2", source = "t" }', "must be > 0"),
+                        ('reflex_full_at = { value = 15.0, unit = "g", source = "t" }', "unit 'g'")):
+        with pytest.raises(ParamError) as e:
+            load_passive(with_key(line))
+        assert "[muscles] reflex_full_at" in str(e.value) and words in str(e.value) and "m.toml" in str(e.value)
+
+
 def test_batch_equals_single_runs_with_muscles(hn, muscle_set):
     """The batch engine runs muscle variants (active, reflexes on) in lockstep, equal to single runs."""
     from hn_pin.batch import simulate_batch
@@ -183,7 +233,8 @@ def test_batch_equals_single_runs_with_muscles(hn, muscle_set):
 
     t = pulses.grid(0.15)
     base = BaseMotion.along_line(t, pulses.half_sine(t, 0.02, -200.0, -12.0))
-    sets = [muscle_set, replace(muscle_set, muscles=replace(muscle_set.muscles, k_angle=4.0, delay_vestibular=0.04))]
+    sets = [muscle_set, replace(muscle_set, muscles=replace(muscle_set.muscles, k_angle=4.0, delay_vestibular=0.04)),
+            replace(muscle_set, muscles=replace(muscle_set.muscles, amplitude=0.5))]   # a weaker stimulus's reflex
     codes = [C["head_t1_angle"], C["upper_my"]]
     res = simulate_batch(base, sets, codes=codes, dt=1e-4, muscles="active", hn=hn, threads=1)
     assert all(e is None for e in res.errors)

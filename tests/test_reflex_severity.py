@@ -1,8 +1,9 @@
-"""The reflex's severity scaling ([damping] reflex_full_at, hn_pin.passive.Damping.for_stimulus): the reflex's
-amplitude is min(1, stimulus / reflex_full_at), the stimulus being the peak T1 acceleration of the run's pulse
-(hn_pin.runner.build). Checked: the law against its formula, every way a run is built (the pipeline's setup,
-the study seam, the sweep's) applying it alike, the shipped set's value against the case it names, the
-identification case's run unchanged by it, and a milder pulse meeting a proportionally weaker reflex."""
+"""The reflex's severity scaling (reflex_full_at of [damping] or [muscles], hn_pin.passive.reflex_amplitude):
+the reflex's amplitude is min(1, stimulus / reflex_full_at), the stimulus being the peak T1 acceleration of
+the run's pulse (hn_pin.runner.build). Checked: the law against its formula, every way a run is built (the
+pipeline's setup, the study seam, the sweep's) applying it alike, the shipped set's value against the case it
+names, the identification case's run unchanged by it, and a milder pulse meeting a proportionally weaker
+reflex, the lumped neck's and (validation.neck's study, not the shipped set) the Hill muscles'."""
 import math
 
 import numpy as np
@@ -78,10 +79,15 @@ def test_the_shipped_value_is_the_stimulus_of_the_case_it_names(data_dir):
     assert setup.settings["reflex_amplitude"] == 1.0      # and run.json says so
 
 
-def test_the_identification_case_runs_as_without_the_key(data_dir, hn, tmp_path):
+@pytest.mark.parametrize("neck_model", ["lumped", "muscles"])
+def test_the_identification_case_runs_as_without_the_key(data_dir, hn, tmp_path, neck_model):
     case = load_case(data_dir / neck.NBDL)
-    full = neck.without_reflex_scaling(DEFAULT_VOLUNTEER, tmp_path)
-    a = runner.simulate(runner.build(case, "frontal"), hn).channels[C["head_t1_angle"]]
+    if neck_model == "lumped":
+        scaled, full = DEFAULT_VOLUNTEER, neck.without_reflex_scaling(DEFAULT_VOLUNTEER, tmp_path)
+    else:   # the muscles with the lumped set's value: NBDL 15 g's stimulus, so amplitude 1 there
+        scaled, full = neck.with_lumped_severity_law(neck.MUSCLE_SET, tmp_path), neck.MUSCLE_SET
+        assert runner.build(case, "frontal", params=scaled).settings["muscle_reflex_amplitude"] == 1.0
+    a = runner.simulate(runner.build(case, "frontal", params=scaled), hn).channels[C["head_t1_angle"]]
     b = runner.simulate(runner.build(case, "frontal", params=full), hn).channels[C["head_t1_angle"]]
     np.testing.assert_array_equal(a, b)
 
@@ -109,6 +115,26 @@ def test_a_milder_pulse_meets_a_proportionally_weaker_reflex_and_flexes_further(
     a = min(1.0, setup.settings["reflex_stimulus_m_s2"] * 8.0 / neck.NBDL_G / law.full_at)
     setup.base = setup.base.scaled(8.0 / neck.NBDL_G)
     setup.passive = setup.passive.with_damping(Damping(**{**law.__dict__, "amplitude": a}))
+    np.testing.assert_array_equal(runner.simulate(setup, hn).channels[C["head_t1_angle"]], runs[8.0])
+
+
+def test_the_muscles_with_the_lumped_law_meet_a_weaker_reflex_at_a_milder_pulse_and_flex_about_as_far(hn, tmp_path):
+    """validation.neck's study: the muscle set with the lumped set's reflex_full_at flexes at 8 g at least 90 %
+    as far as at 15 g on the embedded pulse (the shipped set, its reflex saturated at every severity, about
+    80 %), and its 8 g run is the set run with the muscles' amplitude 8/15 of the embedded pulse's stimulus
+    over the full one."""
+    from dataclasses import replace
+    scaled = neck.with_lumped_severity_law(neck.MUSCLE_SET, tmp_path)
+    runs = dict((g, y) for g, _, y in neck.severity(hn, scaled))
+    full = dict((g, y) for g, _, y in neck.severity(hn, neck.MUSCLE_SET))
+    np.testing.assert_array_equal(runs[15.0], full[15.0])             # the embedded 15 g pulse: the full reflex
+    assert np.max(runs[8.0]) > np.max(full[8.0]) + math.radians(5.0)   # the weaker reflex yields more
+    assert np.max(runs[8.0]) >= 0.9 * np.max(runs[15.0]) > np.max(full[8.0])
+    setup = runner.build(None, "frontal", params=scaled)
+    m = setup.passive.muscles
+    a = min(1.0, setup.settings["reflex_stimulus_m_s2"] * 8.0 / neck.NBDL_G / m.full_at)
+    setup.base = setup.base.scaled(8.0 / neck.NBDL_G)
+    setup.passive = replace(setup.passive, muscles=replace(m, amplitude=a))
     np.testing.assert_array_equal(runner.simulate(setup, hn).channels[C["head_t1_angle"]], runs[8.0])
 
 
@@ -183,3 +209,20 @@ def test_the_rebound_scales_each_pulses_reflex_by_that_pulse_alone():
     y_both, y_brake = (runs[k].channels[C["head_t1_angle"]] for k in ("both", "brake_only"))
     np.testing.assert_array_equal(y_both[before], y_brake[before])
     assert np.max(np.abs(y_both[~before] - y_brake[~before])) > math.radians(10.0)
+
+
+def test_the_rebounds_muscle_reflex_takes_its_strongest_pulses_stimulus(tmp_path):
+    """pipelines.rebound with a muscle set that scales its reflex: the muscles' feedback acts throughout a run,
+    so each run's muscles take the amplitude of its strongest pulse, and run.json says which."""
+    from pipelines.rebound import run_phases
+    scaled = neck.with_lumped_severity_law(neck.MUSCLE_SET, tmp_path)
+    full_at = load_passive(scaled).muscles.full_at
+    _, runs = run_phases(scaled)
+    for run in runs.values():
+        strongest = max(p["reflex_stimulus_m_s2"] for p in run.settings["reflex_pulses"].values())
+        assert run.settings["muscle_reflex"] == {"reflex_stimulus_m_s2": strongest,
+                                                 "reflex_amplitude": min(1.0, strongest / full_at)}
+    assert (runs["both"].settings["muscle_reflex"] == runs["rear_only"].settings["muscle_reflex"]
+            != runs["brake_only"].settings["muscle_reflex"])
+    _, shipped = run_phases(neck.MUSCLE_SET)   # without the key: the full reflex, as before
+    assert all(r.settings["muscle_reflex"]["reflex_amplitude"] == 1.0 for r in shipped.values())

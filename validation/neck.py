@@ -14,7 +14,8 @@ Four studies, each labelled fit or prediction where test data are involved:
    (hn_pin.simulation.ANATOMICAL_LIMITS_DEG), and whether any run warns of an anatomical bound.
 3. Severity: the frontal kind's embedded pulse (hn_pin.pulses.NBDL_DEFAULT) scaled to 8, 12 and 15 g
    (peak and velocity change in proportion), the lumped neck (volunteer.toml) against the muscle neck
-   (volunteer_muscles.toml): peak head flexion relative to T1. No data needed. With data, the same on
+   (volunteer_muscles.toml) and, a study, the muscle neck with the lumped set's severity law
+   (`with_lumped_severity_law`, and its 1 g brake): peak head flexion relative to T1. No data needed. With data, the same on
    NBDL 15 g's own mean T1 motion (x, z and its pitch, which the embedded pulse lacks) with its excursion
    scaled by 8/15 and 12/15 (hn_pin.motion.BaseMotion.scaled): a stand-in for the lower-severity runs,
    which are not in the data.
@@ -121,21 +122,53 @@ def with_passive_muscles(params: Path, folder: Path) -> Path:
 
 
 def without_reflex_scaling(params: Path, folder: Path) -> Path:
-    """A copy of volunteer set `params` in `folder` without [damping] reflex_full_at: the reflex full at every
-    severity (the seed's law), beside the set's own severity-scaled reflex."""
+    """A copy of volunteer set `params` in `folder` without reflex_full_at ([damping]'s or [muscles']): the
+    reflex full at every severity (the seed's law), beside the set's own severity-scaled reflex."""
     def edit(doc):
-        doc["damping"].pop("reflex_full_at", None)
+        for section in ("damping", "muscles"):
+            doc.get(section, {}).pop("reflex_full_at", None)
     return _edited_copy(params, folder, f"{Path(params).stem}_full_reflex.toml", edit, "without reflex_full_at")
 
 
+def with_lumped_severity_law(params: Path, folder: Path) -> Path:
+    """A copy of Hill-muscle set `params` in `folder` with [muscles] reflex_full_at = volunteer.toml's
+    [damping] reflex_full_at (NBDL 15 g's stimulus): the lumped reflex's severity law on the muscles' reflex
+    (hn_pin.muscles), a study beside the shipped set, whose reflex is full at every severity."""
+    full_at = load_toml(DEFAULT_VOLUNTEER)["damping"]["reflex_full_at"]
+    def edit(doc):
+        doc["muscles"]["reflex_full_at"] = {**full_at, "source": f"{DEFAULT_VOLUNTEER.name}'s [damping] reflex_full_at"}
+    return _edited_copy(params, folder, f"{Path(params).stem}_scaled_reflex.toml", edit,
+                        f"with the [damping] reflex_full_at of {DEFAULT_VOLUNTEER.name}")
+
+
 def _severity_curves(hn, case_dir: Path | None = None) -> dict:
-    """The severity runs of the three necks: the lumped set (its reflex scaled by the stimulus), the same
-    with the reflex full at every severity, and the Hill-muscle set."""
+    """The severity runs of the two necks: the lumped set (its reflex scaled by the stimulus), the same with
+    the reflex full at every severity, the Hill-muscle set (its reflex full at every severity) and the same
+    with the lumped set's severity law (`with_lumped_severity_law`)."""
     with tempfile.TemporaryDirectory() as tmp:
-        full = without_reflex_scaling(DEFAULT_VOLUNTEER, Path(tmp))
+        full, scaled = without_reflex_scaling(DEFAULT_VOLUNTEER, Path(tmp)), with_lumped_severity_law(MUSCLE_SET, Path(tmp))
         return {"lumped (volunteer.toml)": severity(hn, DEFAULT_VOLUNTEER, case_dir),
                 "lumped, reflex full at every severity": severity(hn, full, case_dir),
-                "muscles (volunteer_muscles.toml)": severity(hn, MUSCLE_SET, case_dir)}
+                "muscles (volunteer_muscles.toml)": severity(hn, MUSCLE_SET, case_dir),
+                "muscles, reflex scaled by the stimulus (not shipped)": severity(hn, scaled, case_dir)}
+
+
+def _brake_sentence() -> str:
+    """Why the muscles' stimulus-scaled reflex is a study, not the shipped set: the 1 g brake of
+    pipelines.rebound alone (validation.defaults.brake_flexion_deg) with each volunteer neck."""
+    from validation.defaults import brake_flexion_deg
+    with tempfile.TemporaryDirectory() as tmp:
+        scaled = with_lumped_severity_law(MUSCLE_SET, Path(tmp))
+        deg = {name: brake_flexion_deg(p) for name, p in (("lumped", DEFAULT_VOLUNTEER), ("muscles", MUSCLE_SET),
+                                                          ("scaled", scaled))}
+    return ("The last row is the muscle set with volunteer.toml's reflex_full_at in its [muscles] "
+            "(`validation.neck.with_lumped_severity_law`): the reflex's excitation above rest scaled by the "
+            "stimulus (`hn_pin.muscles`). It flattens the muscle neck's response, but it is not shipped: in "
+            f"`pipelines.rebound`'s 1 g brake alone (stimulus 3 % of NBDL's) its head flexes {deg['scaled']:.1f}° "
+            f"relative to T1, against {deg['muscles']:.1f}° for volunteer_muscles.toml and {deg['lumped']:.1f}° for "
+            "volunteer.toml (whose tone stiffness holds the head without the reflex). Neck-muscle EMG nears "
+            "saturation already at about 1.3 g (`hn_pin.passive`'s docstring), so a reflex this weak at 1 g has no "
+            "support; the muscle neck's flat severity response needs another structure (issue 17).")
 
 
 def _severity_rows(curves: dict) -> list[str]:
@@ -181,7 +214,7 @@ def plot_severity(path: Path, curves: dict, title: str = "embedded frontal pulse
                   legend: dict | None = None) -> None:
     fig, ax = _figure()
     colors = {g: c for g, c in zip(SEVERITIES_G, ("tab:green", "tab:orange", "tab:red"))}
-    for (name, runs), ls in zip(curves.items(), ("-", ":", "--")):
+    for (name, runs), ls in zip(curves.items(), ("-", ":", "--", "-."), strict=True):
         for g, t, y in runs:
             ax.plot(t, np.degrees(y), ls=ls, color=colors[g], lw=1.4, label=f"{name}, {g:g} g")
     ax.set_xlabel("time (s)")
@@ -244,12 +277,12 @@ def write(out: Path, data: Path | None) -> list[str]:
           "peak and velocity change scaled together. The NBDL volunteers' peak head flexion relative to T1 "
           "barely changes between 8 and 15 g (issue 17); a model with that signature has a ratio 8 g / 15 g "
           "near 1. volunteer.toml's reflex scales with the stimulus, the pulse's peak T1 acceleration, up to "
-          "the full reflex at NBDL 15 g's ([damping] reflex_full_at, `hn_pin.passive.Damping.for_stimulus`: a "
+          "the full reflex at NBDL 15 g's ([damping] reflex_full_at, `hn_pin.passive.reflex_amplitude`: a "
           "phenomenological law, hn-pin's assumption); the second row is the same set with the reflex full at "
-          "every severity (the seed's law).", "",
+          "every severity (the seed's law), as volunteer_muscles.toml's is.", "",
           "| neck | " + " | ".join(f"{g:g} g" for g in SEVERITIES_G) + " | 8 g / 15 g |", "|---|" + "---|" * (len(SEVERITIES_G) + 1)]
     L += _severity_rows(curves)
-    L += ["", f"![severity]({PLOTS}/severity.png)", ""]
+    L += ["", _brake_sentence(), "", f"![severity]({PLOTS}/severity.png)", ""]
     L += ["### The same on NBDL 15 g's own T1 motion, scaled", ""]
     if data is None:
         L += ["Not run: no validation data (--data or HN_PIN_DATA).", ""]
