@@ -756,16 +756,20 @@ def _val(v) -> str:
 
 
 def with_reflex_full_at(doc: dict, data, cases) -> tuple[dict, str]:
-    """(doc, what was done): a parameter set's document identified on `cases`, with [damping] reflex_full_at =
-    the stimulus of its one case (its pulse's peak T1 acceleration, as hn_pin.runner.build drives it), so the
-    identified reflex is full at the severity it was identified at and weaker in proportion below it
-    (hn_pin.passive.Damping.for_stimulus), as the default volunteer.toml's. Left as it is, and said why: a
-    damping without a reflex (constant: a cadaver set, the muscle neck), a document that names reflex_full_at
-    already (the identification ran with it), several cases (no one severity), a case without a stimulus."""
-    damping = doc.get("damping") or {}
-    if damping.get("model") not in ("emg", "activation"):
-        return doc, "no reflex to scale (constant damping)"
-    if "reflex_full_at" in damping:
+    """(doc, what was done): a parameter set's document identified on `cases`, with reflex_full_at = the
+    stimulus of its one case (its pulse's peak T1 acceleration, as hn_pin.runner.build drives it) in the
+    section that holds its reflex, so the identified reflex is full at the severity it was identified at and
+    weaker below it (hn_pin.passive.reflex_amplitude): [damping] for the lumped reflex (in proportion, as the
+    default volunteer.toml's), [muscles] for the Hill muscles' (their ceiling, with the low anchor
+    hn_pin.muscles.EMG_ANCHOR, as volunteer_muscles.toml's). Left as it is, and said why: a set without a
+    reflex (a constant damping and no muscles: a cadaver set), a document that names reflex_full_at already
+    (the identification ran with it), several cases (no one severity), a case without a stimulus."""
+    section = ("muscles" if "muscles" in doc else
+               "damping" if (doc.get("damping") or {}).get("model") in ("emg", "activation") else None)
+    if section is None:
+        return doc, "no reflex to scale (constant damping, no muscles)"
+    table = doc[section]
+    if "reflex_full_at" in table:
         return doc, "reflex_full_at kept from the base set (the identification ran with it)"
     if len(cases) != 1:
         return doc, (f"reflex_full_at not set: identified on {len(cases)} cases, no one severity; the reflex is "
@@ -786,8 +790,19 @@ def with_reflex_full_at(doc: dict, data, cases) -> tuple[dict, str]:
               "severity-independent peak flexion; neck-muscle EMG grows with the acceleration of graded impacts "
               "(Kumar et al. 2004, Int J Crashworthiness 9:599; 2005, J NeuroEng Rehabil 2:11), but nears "
               "saturation there far below NBDL's stimulus, so the law's magnitude has no measured source")
-    doc = {**doc, "damping": {**damping, "reflex_full_at": {"value": peak, "unit": "m/s^2", "source": source}}}
-    return doc, f"reflex_full_at = {peak:.6g} m/s^2, the stimulus of {cases[0]}"
+    keys = {"reflex_full_at": {"value": peak, "unit": "m/s^2", "source": source}}
+    if section == "muscles":
+        from .muscles import EMG_ANCHOR
+        s0, c0, why = EMG_ANCHOR
+        keys = {"reflex_full_at": {"value": peak, "unit": "m/s^2", "source": (
+                    f"the stimulus of {cases[0]}, the case the reflex was identified on: the peak T1 acceleration of "
+                    "its pulse as the pipeline drives it (hn_pin.runner.build's reflex_stimulus_m_s2), where the "
+                    "reflex's ceiling is full; below it the ceiling falls along the line to the low anchor "
+                    "(hn_pin.muscles)")},
+                "reflex_low_stimulus": {"value": s0, "unit": "m/s^2", "source": why},
+                "reflex_low_ceiling": {"value": c0, "unit": "1", "source": why}}
+    doc = {**doc, section: {**table, **keys}}
+    return doc, f"[{section}] reflex_full_at = {peak:.6g} m/s^2, the stimulus of {cases[0]}"
 
 
 def dump_toml(doc: dict, header: str = "") -> str:

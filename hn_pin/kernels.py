@@ -331,7 +331,7 @@ MP = 10
 #: Floats of the control block (xi[XI_OCTL]): vestibular gains on the head's pitch error (1/rad) and rate
 #: (s/rad), stretch gains on the fibre strain (1) and its rate (s), activation and deactivation time
 #: constants (s), the step (s), the minimum activation (1), the head's pitch in space at rest (rad), the
-#: reflex's amplitude (1: the reflex's excitation above rest, at most 1, times it; hn_pin.muscles.Control).
+#: reflex's ceiling (1; the most excitation the reflex adds above rest, for the run's stimulus: hn_pin.muscles).
 CTL = 10
 (C_KANG, C_KRATE, C_KLEN, C_KVEL, C_TACT, C_TDEACT, C_DT, C_AMIN, C_HREF, C_AMP) = range(CTL)
 #: Floats per neck coordinate in the kinematics block (xi[XI_OKIN]): the joint's kind (0 revolute about y,
@@ -560,8 +560,8 @@ def muscle_control(i, pitch_t1, rate_t1, xf, xi):
     excitation: the rest activation, plus the vestibular reflex (the head's pitch error and rate in space a
     delay ago, times the gains, on the extensors for a flexing head and the flexors for an extending one),
     plus the stretch reflex (the muscle's own fibre strain beyond its rest length and its lengthening rate a
-    delay ago, times the gains), within [a_min, 1]; with a reflex amplitude A < 1 (C_AMP, a weaker stimulus:
-    hn_pin.muscles) the reflex's part above rest, capped at 1, times A. Passive or no muscles: nothing to do."""
+    delay ago, times the gains), within [a_min, 1]; with a reflex ceiling A < 1 (C_AMP, a weaker stimulus:
+    hn_pin.muscles) the reflex's part above rest at most A. Passive or no muscles: nothing to do."""
     nm = xi[XI_NM]
     if nm == 0 or xi[XI_MODE] != 2:
         return
@@ -593,8 +593,8 @@ def muscle_control(i, pitch_t1, rate_t1, xf, xi):
         rate = xf[rl + 2 + nm + m] / xf[b + M_LOPT]
         if rate > 0.0:
             u += xf[ctl + C_KVEL] * rate
-        if amp < 1.0:   # a weaker stimulus's reflex: its excitation above rest, capped at 1, scaled
-            u = xf[b + M_A0] + amp * min(1.0, u - xf[b + M_A0])
+        if u - xf[b + M_A0] > amp:   # a weaker stimulus's reflex: its excitation above rest at most its ceiling
+            u = xf[b + M_A0] + amp
         u = min(1.0, max(amin, u))
         a = xf[oa + m]
         tc = xf[ctl + C_TACT] * (0.5 + 1.5 * a) if u > a else xf[ctl + C_TDEACT] / (0.5 + 1.5 * a)

@@ -35,16 +35,22 @@ IRC-19-79; Happee R. et al. 2017, J Biomech 58:203; in Ólafsdóttir's form with
 gains and one activation command per direction for the muscles of that direction). A muscle's direction is
 the sign of its moment arm summed over the levels it spans at the neutral posture (a flexor: > 0).
 
-**Reflex severity** (optional ``reflex_full_at``, m/s^2): the lumped reflex's severity law
-(hn_pin.passive.reflex_amplitude), A = min(1, peak / reflex_full_at) for the run's stimulus (the peak T1
-acceleration of its pulse, applied with the case's reflex clock by hn_pin.runner.case_reflex), scales the
-reflex's excitation above rest: u = a_rest + A min(1, vestibular + stretch). A = 1 (no key, or a stimulus at
-or above it) is the law above. The shipped set does not use it. Without it the identified reflex saturates
-(full excitation of the extensors) at every NBDL severity, so the head's peak flexion grows almost in
-proportion to the pulse, where the volunteers' barely changes; with NBDL 15 g's stimulus the response is
-flat, but a 1 g brake then meets 3 % of the reflex and the head falls forward (validation/NECK.md shows
-both). Neck-muscle EMG nears saturation at about 1.3 g (hn_pin.passive's module docstring), which argues
-against the law's proportion at low severity.
+**Reflex severity** (optional ``reflex_full_at``, m/s^2, with optionally the low anchor
+``reflex_low_stimulus`` (m/s^2) and ``reflex_low_ceiling`` (1)): the reflex's ceiling, the most excitation it
+adds above rest, grows with the run's stimulus (the peak T1 acceleration of its pulse, applied with the case's
+reflex clock by hn_pin.runner.case_reflex): A on the line through the low anchor and (reflex_full_at, 1),
+within [0, 1] (hn_pin.passive.reflex_amplitude, the lumped reflex's law, whose anchor is (0, 0)), and
+
+    u = a_rest + min(A, vestibular + stretch)    (A < 1; A = 1 is the law above).
+
+A ceiling, not a gain: a small demand (holding the head in a 1 g brake) meets the full reflex, a crash pulse
+the volunteer's effort for its severity. Anchored on neck-muscle EMG, which grows with the acceleration of
+graded impacts and reaches 30-60 % of the maximal voluntary EMG at about 13 m/s^2 (Kumar et al. 2004, 2005,
+as hn_pin.passive states), and full at the identification case's stimulus, volunteer_muscles.toml's reflex
+yields more at 8 g than at 15 g, where it is identified. Without the anchor ((0, 0), the lumped reflex's
+proportional law) the response is flatter still, but a 1 g brake meets a ceiling of 3 % and the head falls
+forward; without the key the identified reflex saturates at every severity and the peak flexion grows almost
+in proportion to the pulse (validation/NECK.md shows all three).
 
 **Tone.** The rest activations a_rest hold the initial posture against gravity: a static optimisation, the
 least sum of squared activations that balances gravity and the passive forces at every joint, each
@@ -67,7 +73,8 @@ from .muscledata import MuscleData, load_muscles
 from .names import BODIES, MUSCLE_MODE_BY_SUBJECT, MUSCLE_MODES
 from .params import ParamError, check_keys, field, quantity
 
-__all__ = ["CONTROL_KEYS", "MODES", "MODE_BY_SUBJECT", "TONES", "Control", "Muscles", "load_control"]
+__all__ = ["CONTROL_KEYS", "EMG_ANCHOR", "MODES", "MODE_BY_SUBJECT", "SEVERITY_KEYS", "TONES", "Control", "Muscles",
+           "load_control"]
 
 #: How the muscles act in a run, and [case] muscles' default by subject (one home: hn_pin.names, which the
 #: case loader reads without importing the compiled kernels).
@@ -75,6 +82,15 @@ MODES, MODE_BY_SUBJECT = MUSCLE_MODES, MUSCLE_MODE_BY_SUBJECT
 #: [muscles] tone: who holds the initial posture, "muscles" (static optimisation, the rest in joint torques)
 #: or "joint" (the seed's joint torques alone).
 TONES = ("muscles", "joint")
+#: The optional keys of the [muscles] reflex's severity law (module docstring).
+SEVERITY_KEYS = ("reflex_full_at", "reflex_low_stimulus", "reflex_low_ceiling")
+#: The severity law's low anchor that hn_pin.identify.with_reflex_full_at writes into a muscle set identified
+#: on one case, beside that case's stimulus as reflex_full_at: (m/s^2, 1, source).
+EMG_ANCHOR = (13.0, 0.45, "neck-muscle EMG of graded low-speed impacts, 4.0 to 13.9 m/s^2 (Kumar S., Ferrari R., "
+              "Narayan Y., Vieira E.R. 2004, Int J Crashworthiness 9:599; Kumar, Ferrari, Narayan 2005, J NeuroEng "
+              "Rehabil 2:11), grows with the acceleration and reaches 30-60 % of the maximal voluntary EMG at about "
+              "13 m/s^2: the ceiling 0.45, the middle of that range, at 13 m/s^2 (hn_pin.muscles: a reflex ceiling "
+              "anchored on EMG amplitude, hn-pin's reading of it)")
 #: Quantities of a [muscles] section: (key, unit, lower bound, upper bound).
 CONTROL_KEYS = (("delay_vestibular", "s", 0.0, 0.5), ("delay_stretch", "s", 0.0, 0.5),
                 ("k_angle", "1/rad", 0.0, 1e3), ("k_rate", "s/rad", 0.0, 1e3), ("k_length", "1", 0.0, 1e3),
@@ -98,8 +114,12 @@ class Control:
     #: the stimulus (m/s^2, the peak T1 acceleration of the run's pulse) at which the reflex is full; inf: full
     #: at any severity ([muscles] reflex_full_at, optional)
     full_at: float = math.inf
-    #: the reflex's amplitude for the run's stimulus (hn_pin.passive.PassiveJoints.for_stimulus): the reflex's
-    #: excitation above rest, capped at 1, times it
+    #: the severity law's low anchor: the stimulus (m/s^2) and the reflex's ceiling there (1); (0, 0): the
+    #: lumped reflex's proportional law ([muscles] reflex_low_stimulus, reflex_low_ceiling, optional)
+    low_stimulus: float = 0.0
+    low_level: float = 0.0
+    #: the reflex's ceiling for the run's stimulus (hn_pin.passive.PassiveJoints.for_stimulus): the reflex's
+    #: excitation above rest is at most this
     amplitude: float = 1.0
 
 
@@ -110,7 +130,7 @@ def load_control(table, file) -> Control:
     naming the file and the key."""
     if not isinstance(table, dict):
         raise ParamError(f"{file}: [muscles]: expected a table")
-    check_keys(table, ("model", "tone", "reflex_full_at") + tuple(k for k, *_ in CONTROL_KEYS), file, "muscles")
+    check_keys(table, ("model", "tone") + SEVERITY_KEYS + tuple(k for k, *_ in CONTROL_KEYS), file, "muscles")
     model = field(table, "model", file, "muscles")
     if model != "hill":
         raise ParamError(f"{file}: [muscles] model: unknown model {model!r}; expected 'hill' (the Hill muscles of "
@@ -124,11 +144,37 @@ def load_control(table, file) -> Control:
         if not lo <= x <= hi:
             raise ParamError(f"{file}: [muscles] {key}: value {x} must be within [{lo:g}, {hi:g}] {unit}")
         v[key] = x
-    full_at = quantity(table, "reflex_full_at", "m/s^2", file, "muscles") if "reflex_full_at" in table else math.inf
+    return Control(**v, tone=tone, source=str(file), **_severity(table, file))
+
+
+def _severity(table, file) -> dict:
+    """The [muscles] severity law's keys (module docstring): reflex_full_at (m/s^2, > 0), and with it
+    optionally the low anchor reflex_low_stimulus (m/s^2, >= 0, below reflex_full_at) and
+    reflex_low_ceiling (1, in [0, 1]), both or neither."""
+    given = [k for k in SEVERITY_KEYS if k in table]
+    if not given:
+        return {}
+    low = [k for k in SEVERITY_KEYS[1:] if k in table]
+    if "reflex_full_at" not in table or len(low) == 1:
+        key = low[0] if len(low) == 1 else given[0]
+        missing = [k for k in SEVERITY_KEYS if k not in table]
+        raise ParamError(f"{file}: [muscles] {key}: expected it with {' and '.join(missing)} (the severity law's "
+                         "full point and, optionally, its low anchor: reflex_low_stimulus and reflex_low_ceiling together)")
+    full_at = quantity(table, "reflex_full_at", "m/s^2", file, "muscles")
     if not 0.0 < full_at:
         raise ParamError(f"{file}: [muscles] reflex_full_at: value {full_at} must be > 0 m/s^2 (the stimulus at "
                          "which the reflex is full)")
-    return Control(**v, tone=tone, source=str(file), full_at=full_at)
+    out = {"full_at": full_at}
+    if low:
+        s0 = quantity(table, "reflex_low_stimulus", "m/s^2", file, "muscles")
+        c0 = quantity(table, "reflex_low_ceiling", "1", file, "muscles")
+        if not 0.0 <= s0 < full_at:
+            raise ParamError(f"{file}: [muscles] reflex_low_stimulus: value {s0} must be within [0, {full_at:g}) m/s^2 "
+                             "(at or above 0 and below reflex_full_at)")
+        if not 0.0 <= c0 <= 1.0:
+            raise ParamError(f"{file}: [muscles] reflex_low_ceiling: value {c0} must be within [0, 1]")
+        out.update(low_stimulus=s0, low_level=c0)
+    return out
 
 
 _DATA: dict = {}

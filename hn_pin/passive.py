@@ -347,19 +347,26 @@ def reflex_stimulus(a) -> float:
     return float(np.max(np.abs(np.asarray(a, float))))
 
 
-def reflex_amplitude(full_at: float, peak: float | None, section: str) -> float:
+def reflex_amplitude(full_at: float, peak: float | None, section: str, low_stimulus: float = 0.0,
+                     low_level: float = 0.0) -> float:
     """The reflex severity law (module docstring), the lumped reflex's ([damping]) and the Hill muscles'
-    ([muscles]) alike: min(1, peak / full_at) for a stimulus `peak` (m/s^2, `reflex_stimulus`), 1 for an
-    infinite `full_at` (a set without reflex_full_at: the reflex full at any severity). A finite `full_at`
-    with no stimulus (None: the run has no T1 acceleration) or a negative or non-finite one is a ParamError
-    naming [section] reflex_full_at."""
+    ([muscles]) alike: the line through (low_stimulus, low_level) and (full_at, 1) at the stimulus `peak`
+    (m/s^2, `reflex_stimulus`), within [0, 1]:
+
+        A = min(1, max(0, low_level + (1 - low_level) (peak - low_stimulus) / (full_at - low_stimulus)))
+
+    which is min(1, peak / full_at) for the default anchor (0, 0), exactly; 1 for an infinite `full_at` (a
+    set without reflex_full_at: the reflex full at any severity). A finite `full_at` with no stimulus (None:
+    the run has no T1 acceleration) or a negative or non-finite one is a ParamError naming [section]
+    reflex_full_at."""
     if not math.isfinite(full_at):
         return 1.0
     if peak is None or not (math.isfinite(peak) and peak >= 0.0):
         raise ParamError(f"[{section}] reflex_full_at = {full_at:g} m/s^2 scales the reflex by the peak T1 "
                          f"acceleration of the run's pulse, but the run has {'none' if peak is None else peak}; "
                          "expected a run driven by a T1 acceleration (or a set without reflex_full_at)")
-    return min(1.0, float(peak) / full_at)
+    line = low_level + (1.0 - low_level) * (float(peak) - low_stimulus) / (full_at - low_stimulus)
+    return min(1.0, max(0.0, line))
 
 
 def activation_level(s, duration, tau_rise, tau_decay):
@@ -493,7 +500,8 @@ class PassiveJoints:
         m = self.muscles
         if m is None or not math.isfinite(m.full_at):
             return self
-        return replace(self, muscles=replace(m, amplitude=reflex_amplitude(m.full_at, stimulus, "muscles")))
+        return replace(self, muscles=replace(m, amplitude=reflex_amplitude(m.full_at, stimulus, "muscles",
+                                                                           m.low_stimulus, m.low_level)))
 
     def with_damping(self, damping) -> "PassiveJoints":
         """A copy with damping replaced: a Damping, or a number (constant, N.m.s/rad). The muscle stiffness

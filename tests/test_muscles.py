@@ -176,13 +176,14 @@ def test_the_reflex_acts_after_its_delay_with_first_order_activation(hn, muscle_
     assert np.max(np.abs(a[d:] - sol.y[0])) < 2e-3  # the exponential step's error at the start's tau
 
 
-@pytest.mark.parametrize("step, amplitude", [(3.0, 0.4), (0.3, 0.4), (3.0, 1.0)])
-def test_the_reflex_amplitude_scales_the_excitation_above_rest(hn, muscle_set, step, amplitude):
-    """A weaker stimulus's reflex ([muscles] reflex_full_at, Control.amplitude A): the extensors' excitation
-    is a0 + A min(1, k_angle x the pitch error), so their activation settles there (saturating and
-    proportional steps alike); A = 1 is min(1, a0 + k_angle x error)."""
+@pytest.mark.parametrize("step, ceiling", [(3.0, 0.4), (0.3, 0.4), (3.0, 1.0)])
+def test_the_reflex_ceiling_bounds_the_excitation_above_rest(hn, muscle_set, step, ceiling):
+    """A weaker stimulus's reflex (the [muscles] severity law's ceiling A, Control.amplitude): the extensors'
+    excitation is a0 + min(A, k_angle x the pitch error), so their activation settles there: at the ceiling
+    for a large error, at the full reflex's excitation for one below it; A = 1 is min(1, a0 + k_angle x
+    error)."""
     c = replace(muscle_set.muscles, delay_vestibular=0.0, delay_stretch=0.5, k_angle=1.0, k_rate=0.0,
-                k_length=0.0, k_velocity=0.0, cocontraction=0.0, amplitude=amplitude)
+                k_length=0.0, k_velocity=0.0, cocontraction=0.0, amplitude=ceiling)
     f = Forces.of(replace(muscle_set, muscles=c), hn, False, "active").at_rest(hn.reference_posture(0.0))
     xf, xi = f.kernel_arrays(1e-4)
     nm, oa, osig, oinit = int(xi[K.XI_NM]), int(xi[K.XI_OACT]), int(xi[K.XI_OSIG]), int(xi[K.XI_OINIT])
@@ -193,37 +194,52 @@ def test_the_reflex_amplitude_scales_the_excitation_above_rest(hn, muscle_set, s
         xf[osig] = xf[oinit] + step
         K.muscle_control(i, 0.0, 0.0, xf, xi)
         K.muscle_advance(xf, xi)
-    want = np.minimum(1.0, a0 + amplitude * min(1.0, step)) if amplitude < 1 else np.minimum(1.0, a0 + step)
+    want = np.minimum(1.0, a0 + min(ceiling, step))
     np.testing.assert_allclose(xf[oa + ext], want, rtol=0, atol=1e-6)
 
 
-def test_a_muscle_sets_reflex_full_at_loads_with_its_unit_and_scales_by_the_stimulus(tmp_path, muscle_set):
-    """[muscles] reflex_full_at (m/s^2, > 0, optional): PassiveJoints.for_stimulus gives the muscles the
-    amplitude min(1, stimulus / reflex_full_at); none, a wrong unit or a non-physical value is refused."""
+def test_a_muscle_sets_severity_law_loads_with_its_units_and_gives_the_ceiling_on_its_line(tmp_path, muscle_set):
+    """[muscles] reflex_full_at (m/s^2, > 0) and its optional low anchor reflex_low_stimulus (m/s^2) and
+    reflex_low_ceiling (1), both or neither: PassiveJoints.for_stimulus gives the muscles the ceiling on the
+    line through the anchor ((0, 0) without it) and (reflex_full_at, 1), within [0, 1]; no stimulus, a wrong
+    unit, a missing partner or a non-physical value is refused with the file and the key."""
     import math
     import shutil
 
+    from hn_pin.muscles import SEVERITY_KEYS
+
     shutil.copy(PARAMS_DIR / "springs_identified.toml", tmp_path / "springs_identified.toml")
-    text = MUSCLE_SET.read_text()
-    text = "\n".join(line for line in text.splitlines() if not line.startswith("reflex_full_at"))
+    text = "\n".join(line for line in MUSCLE_SET.read_text().splitlines() if not line.startswith(SEVERITY_KEYS))
     bare = tmp_path / "bare.toml"
     bare.write_text(text)
     assert math.isinf(load_passive(bare).muscles.full_at) and load_passive(bare).for_stimulus(None).muscles.amplitude == 1
-    def with_key(line):
+
+    def with_keys(*lines):
         p = tmp_path / "m.toml"
-        p.write_text(text.replace("\n[muscles]\n", f"\n[muscles]\n{line}\n", 1))
+        p.write_text(text.replace("\n[muscles]\n", "\n[muscles]\n" + "".join(f"{x}\n" for x in lines), 1))
         return p
-    ok = load_passive(with_key('reflex_full_at = { value = 200.0, unit = "m/s^2", source = "t" }'))
-    assert ok.muscles.full_at == 200.0
-    assert ok.for_stimulus(50.0).muscles.amplitude == 0.25 and ok.for_stimulus(400.0).muscles.amplitude == 1.0
-    assert ok.for_stimulus(50.0).damping_law == ok.damping_law   # the joint damping is not the reflex's
+    full = 'reflex_full_at = { value = 200.0, unit = "m/s^2", source = "t" }'
+    low_s = 'reflex_low_stimulus = { value = 20.0, unit = "m/s^2", source = "t" }'
+    low_c = 'reflex_low_ceiling = { value = 0.4, unit = "1", source = "t" }'
+    prop = load_passive(with_keys(full))
+    assert prop.muscles.full_at == 200.0
+    assert prop.for_stimulus(50.0).muscles.amplitude == 0.25 and prop.for_stimulus(400.0).muscles.amplitude == 1.0
+    assert prop.for_stimulus(50.0).damping_law == prop.damping_law   # the joint damping is not the reflex's
+    line = load_passive(with_keys(full, low_s, low_c))
+    for stimulus, want in ((20.0, 0.4), (110.0, 0.7), (200.0, 1.0), (300.0, 1.0), (0.0, 0.4 - 0.6 * 20 / 180)):
+        assert line.for_stimulus(stimulus).muscles.amplitude == pytest.approx(want, rel=1e-14, abs=1e-15)
     with pytest.raises(ParamError, match=r"\[muscles\] reflex_full_at = 200 m/s\^2.*none"):
-        ok.for_stimulus(None)
-    for line, words in (('reflex_full_at = { value = 0.0, unit = "m/s^2", source = "t" }', "must be > 0"),
-                        ('reflex_full_at = { value = 15.0, unit = "g", source = "t" }', "unit 'g'")):
+        line.for_stimulus(None)
+    bad = ((("reflex_full_at = { value = 0.0, unit = \"m/s^2\", source = \"t\" }",), "reflex_full_at", "must be > 0"),
+           (("reflex_full_at = { value = 15.0, unit = \"g\", source = \"t\" }",), "reflex_full_at", "unit 'g'"),
+           ((full, low_s), "reflex_low_stimulus", "reflex_low_ceiling"),
+           ((low_s, low_c), "reflex_low_stimulus", "reflex_full_at"),
+           ((full, low_s.replace("20.0", "250.0"), low_c), "reflex_low_stimulus", "below reflex_full_at"),
+           ((full, low_s, low_c.replace("0.4", "1.5")), "reflex_low_ceiling", "within [0, 1]"))
+    for lines, key, words in bad:
         with pytest.raises(ParamError) as e:
-            load_passive(with_key(line))
-        assert "[muscles] reflex_full_at" in str(e.value) and words in str(e.value) and "m.toml" in str(e.value)
+            load_passive(with_keys(*lines))
+        assert f"[muscles] {key}" in str(e.value) and words in str(e.value) and "m.toml" in str(e.value), str(e.value)
 
 
 def test_batch_equals_single_runs_with_muscles(hn, muscle_set):

@@ -1,9 +1,10 @@
 """The reflex's severity scaling (reflex_full_at of [damping] or [muscles], hn_pin.passive.reflex_amplitude):
-the reflex's amplitude is min(1, stimulus / reflex_full_at), the stimulus being the peak T1 acceleration of
-the run's pulse (hn_pin.runner.build). Checked: the law against its formula, every way a run is built (the
-pipeline's setup, the study seam, the sweep's) applying it alike, the shipped set's value against the case it
-names, the identification case's run unchanged by it, and a milder pulse meeting a proportionally weaker
-reflex, the lumped neck's and (validation.neck's study, not the shipped set) the Hill muscles'."""
+the lumped reflex's amplitude is min(1, stimulus / reflex_full_at), the Hill muscles' ceiling the line from
+an EMG anchor to 1 at reflex_full_at, the stimulus being the peak T1 acceleration of the run's pulse
+(hn_pin.runner.build). Checked: the law against its formula, every way a run is built (the pipeline's setup,
+the study seam, the sweep's) applying it alike, the shipped sets' values against the case they name, the
+identification case's run unchanged by it, a milder pulse meeting a weaker reflex, and the muscles' 1 g
+brake meeting the full one."""
 import math
 
 import numpy as np
@@ -67,26 +68,29 @@ def test_the_key_loads_with_its_unit_and_refuses_a_non_physical_value(tmp_path):
         assert "[damping] reflex_full_at" in str(e.value) and words in str(e.value) and "active.toml" in str(e.value)
 
 
-def test_the_shipped_value_is_the_stimulus_of_the_case_it_names(data_dir):
-    doc = load_toml(DEFAULT_VOLUNTEER)["damping"]["reflex_full_at"]
+@pytest.mark.parametrize("params, section", [(DEFAULT_VOLUNTEER, "damping"), (neck.MUSCLE_SET, "muscles")])
+def test_the_shipped_value_is_the_stimulus_of_the_case_it_names(data_dir, params, section):
+    doc = load_toml(params)[section]["reflex_full_at"]
     assert neck.NBDL in doc["source"] and doc["unit"] == "m/s^2"
-    setup = runner.build(load_case(data_dir / neck.NBDL), "frontal")
+    setup = runner.build(load_case(data_dir / neck.NBDL), "frontal", params=params)
     assert doc["value"] == setup.settings["reflex_stimulus_m_s2"]
     # ... the filtered mean T1 x acceleration's peak magnitude, as the pipeline drives the case
     t = np.linspace(setup.base.t0, setup.base.t_end, 20001)
     assert float(np.max(np.abs(setup.base.sample(t)[2][:, 0]))) == pytest.approx(doc["value"], rel=2e-3)
     assert setup.passive.damping_law.amplitude == 1.0   # so the identification case runs as identified
     assert setup.settings["reflex_amplitude"] == 1.0      # and run.json says so
+    if section == "muscles":   # the ceiling's low anchor is the EMG one, with its source
+        from hn_pin.muscles import EMG_ANCHOR
+        m = load_toml(params)["muscles"]
+        assert (m["reflex_low_stimulus"]["value"], m["reflex_low_ceiling"]["value"]) == EMG_ANCHOR[:2]
+        assert "Kumar" in m["reflex_low_ceiling"]["source"]
+        assert setup.passive.muscles.amplitude == setup.settings["muscle_reflex_amplitude"] == 1.0
 
 
-@pytest.mark.parametrize("neck_model", ["lumped", "muscles"])
-def test_the_identification_case_runs_as_without_the_key(data_dir, hn, tmp_path, neck_model):
+@pytest.mark.parametrize("params", [DEFAULT_VOLUNTEER, neck.MUSCLE_SET])
+def test_the_identification_case_runs_as_without_the_key(data_dir, hn, tmp_path, params):
     case = load_case(data_dir / neck.NBDL)
-    if neck_model == "lumped":
-        scaled, full = DEFAULT_VOLUNTEER, neck.without_reflex_scaling(DEFAULT_VOLUNTEER, tmp_path)
-    else:   # the muscles with the lumped set's value: NBDL 15 g's stimulus, so amplitude 1 there
-        scaled, full = neck.with_lumped_severity_law(neck.MUSCLE_SET, tmp_path), neck.MUSCLE_SET
-        assert runner.build(case, "frontal", params=scaled).settings["muscle_reflex_amplitude"] == 1.0
+    scaled, full = params, neck.without_reflex_scaling(params, tmp_path)
     a = runner.simulate(runner.build(case, "frontal", params=scaled), hn).channels[C["head_t1_angle"]]
     b = runner.simulate(runner.build(case, "frontal", params=full), hn).channels[C["head_t1_angle"]]
     np.testing.assert_array_equal(a, b)
@@ -118,27 +122,38 @@ def test_a_milder_pulse_meets_a_proportionally_weaker_reflex_and_flexes_further(
     np.testing.assert_array_equal(runner.simulate(setup, hn).channels[C["head_t1_angle"]], runs[8.0])
 
 
-def test_the_muscles_with_the_lumped_law_meet_a_weaker_reflex_at_a_milder_pulse_and_flex_about_as_far(hn, tmp_path):
-    """validation.neck's study: the muscle set with the lumped set's reflex_full_at flexes at 8 g at least 90 %
-    as far as at 15 g on the embedded pulse (the shipped set, its reflex saturated at every severity, about
-    80 %), and its 8 g run is the set run with the muscles' amplitude 8/15 of the embedded pulse's stimulus
-    over the full one."""
+def test_the_muscle_neck_meets_a_lower_ceiling_at_a_milder_pulse_and_holds_the_brake_as_the_full_reflex(hn, tmp_path):
+    """The shipped muscle set's EMG-anchored ceiling: at 15 g (the embedded pulse, NBDL's stimulus) the run is the
+    full reflex's; at 8 g the head flexes further than with the full reflex, and the run is the set run by hand
+    with the ceiling on the law's line at 8/15 of the embedded pulse's stimulus; in pipelines.rebound's 1 g
+    brake the ceiling is never reached: the brake runs exactly as with the full reflex. The lumped set's
+    proportional law (validation.neck's study) flattens the response more and lets the head fall forward in
+    the brake."""
     from dataclasses import replace
-    scaled = neck.with_lumped_severity_law(neck.MUSCLE_SET, tmp_path)
-    runs = dict((g, y) for g, _, y in neck.severity(hn, scaled))
-    full = dict((g, y) for g, _, y in neck.severity(hn, neck.MUSCLE_SET))
-    np.testing.assert_array_equal(runs[15.0], full[15.0])             # the embedded 15 g pulse: the full reflex
-    assert np.max(runs[8.0]) > np.max(full[8.0]) + math.radians(5.0)   # the weaker reflex yields more
-    assert np.max(runs[8.0]) >= 0.9 * np.max(runs[15.0]) > np.max(full[8.0])
-    setup = runner.build(None, "frontal", params=scaled)
+
+    from hn_pin.passive import reflex_amplitude
+    from pipelines.rebound import run_phases
+    full_set = neck.without_reflex_scaling(neck.MUSCLE_SET, tmp_path)
+    prop_set = neck.with_lumped_severity_law(neck.MUSCLE_SET, tmp_path)
+    runs, full, prop = ({g: y for g, _, y in neck.severity(hn, p)} for p in (neck.MUSCLE_SET, full_set, prop_set))
+    np.testing.assert_array_equal(runs[15.0], full[15.0])
+    assert np.max(runs[8.0]) > np.max(full[8.0]) + math.radians(5.0)
+    assert np.max(prop[8.0]) > np.max(runs[8.0]) and np.max(prop[8.0]) >= 0.9 * np.max(prop[15.0])
+    setup = runner.build(None, "frontal", params=neck.MUSCLE_SET)
     m = setup.passive.muscles
-    a = min(1.0, setup.settings["reflex_stimulus_m_s2"] * 8.0 / neck.NBDL_G / m.full_at)
+    a = reflex_amplitude(m.full_at, setup.settings["reflex_stimulus_m_s2"] * 8.0 / neck.NBDL_G, "muscles",
+                         m.low_stimulus, m.low_level)
+    assert 0.45 < a < 1.0
     setup.base = setup.base.scaled(8.0 / neck.NBDL_G)
     setup.passive = replace(setup.passive, muscles=replace(m, amplitude=a))
     np.testing.assert_array_equal(runner.simulate(setup, hn).channels[C["head_t1_angle"]], runs[8.0])
+    brake = {k: run_phases(p)[1]["brake_only"].channels[C["head_t1_angle"]]
+             for k, p in (("shipped", neck.MUSCLE_SET), ("full", full_set), ("prop", prop_set))}
+    np.testing.assert_array_equal(brake["shipped"], brake["full"])
+    assert np.max(brake["prop"]) > np.max(brake["shipped"]) + math.radians(20.0)
 
 
-def test_a_set_identified_on_some_tests_is_full_at_their_stimulus_and_a_muscle_set_has_none(data_dir):
+def test_a_set_identified_on_some_tests_is_full_at_their_stimulus_and_a_cadaver_set_has_none(data_dir):
     from hn_pin.cases import load_case_reference
     from hn_pin.identify import with_reflex_full_at
     test = load_case(data_dir / neck.NBDL).tests[0]
@@ -147,8 +162,18 @@ def test_a_set_identified_on_some_tests_is_full_at_their_stimulus_and_a_muscle_s
     want = runner.build(load_case_reference(data_dir, train), "frontal").settings["reflex_stimulus_m_s2"]
     assert doc["damping"]["reflex_full_at"]["value"] == want and train in doc["damping"]["reflex_full_at"]["source"]
     assert train in what and "reflex_full_at" not in load_toml(ACTIVE)["damping"]  # the given document is kept
-    muscles = load_toml(neck.MUSCLE_SET)
-    assert with_reflex_full_at(muscles, data_dir, [neck.NBDL])[0] is muscles   # a constant damping: no reflex
+    # the Hill muscles' reflex: the key and the EMG anchor go to [muscles]; a cadaver set (constant damping, no
+    # muscles) has none
+    from hn_pin.muscles import EMG_ANCHOR
+    hill = load_toml(PARAMS_DIR / "volunteer_hill.toml")
+    doc, what = with_reflex_full_at(hill, data_dir, [train])
+    m = doc["muscles"]
+    assert m["reflex_full_at"]["value"] == want and "[muscles]" in what and "reflex_full_at" not in doc["damping"]
+    assert (m["reflex_low_stimulus"]["value"], m["reflex_low_ceiling"]["value"]) == EMG_ANCHOR[:2]
+    assert "reflex_full_at" not in hill["muscles"]   # the given document is kept
+    cadaver = load_toml(PARAMS_DIR / "cadaver.toml")
+    assert with_reflex_full_at(cadaver, data_dir, [neck.NBDL]) == (cadaver, "no reflex to scale (constant damping, "
+                                                                              "no muscles)")
     # a set that names it already (the identification ran with it) keeps its own; several cases have no one
     # severity: both left as they are, and said so
     shipped = load_toml(DEFAULT_VOLUNTEER)
@@ -224,5 +249,10 @@ def test_the_rebounds_muscle_reflex_takes_its_strongest_pulses_stimulus(tmp_path
                                                  "reflex_amplitude": min(1.0, strongest / full_at)}
     assert (runs["both"].settings["muscle_reflex"] == runs["rear_only"].settings["muscle_reflex"]
             != runs["brake_only"].settings["muscle_reflex"])
-    _, shipped = run_phases(neck.MUSCLE_SET)   # without the key: the full reflex, as before
-    assert all(r.settings["muscle_reflex"]["reflex_amplitude"] == 1.0 for r in shipped.values())
+    from hn_pin.passive import reflex_amplitude
+    m = load_passive(neck.MUSCLE_SET).muscles   # the shipped set: its ceiling on the EMG-anchored line
+    _, shipped = run_phases(neck.MUSCLE_SET)
+    for run in shipped.values():
+        got = run.settings["muscle_reflex"]
+        assert got["reflex_amplitude"] == reflex_amplitude(m.full_at, got["reflex_stimulus_m_s2"], "muscles",
+                                                           m.low_stimulus, m.low_level) < 1.0

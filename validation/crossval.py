@@ -19,9 +19,10 @@ Two tables, every number labelled fit or prediction:
    with the harder single-curve reference; and the in-sample score on T of the set identified on all seven
    (the default volunteer.toml: the same reference as the prediction) minus the prediction, which isolates
    what leaving T out costs. Beside them: T against the mean of the other tests (the level a model should
-   reach: volunteers differ). A lumped set identified on the six has its reflex full at the six's stimulus
-   (their mean pulse's peak T1 acceleration: hn_pin.identify.with_reflex_full_at), as volunteer.toml at
-   the seven's, so on T's own pulse the reflex scales with T's stimulus (hn_pin.passive.Damping.for_stimulus).
+   reach: volunteers differ). A set identified on the six (lumped or muscles) has its reflex full at the
+   six's stimulus (their mean pulse's peak T1 acceleration: hn_pin.identify.with_reflex_full_at), as
+   volunteer.toml and volunteer_muscles.toml at the seven's, so on T's own pulse the reflex scales with T's
+   stimulus (hn_pin.passive.reflex_amplitude).
 
 Each identification writes nothing in the repository; only the tables are written to --out.
 """

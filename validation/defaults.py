@@ -117,8 +117,9 @@ def brake_flexion_deg(params) -> float:
 
 
 def write_set(folder: Path, name: str, res, date: str, data, header: str, springs: bool) -> tuple[Path, dict]:
-    """The identified set `name` (and, with `springs`, its spring file) in `folder`; a lumped volunteer set's
-    reflex full at its case's stimulus (hn_pin.identify.with_reflex_full_at; a cadaver or muscle set has none)."""
+    """The identified set `name` (and, with `springs`, its spring file) in `folder`; a volunteer set's reflex
+    (lumped or muscles') full at its case's stimulus (hn_pin.identify.with_reflex_full_at; a cadaver set has
+    none)."""
     doc, sdoc = idf.parameter_doc(res, res.best.u, date, SPRINGS, data=data)
     doc = idf.with_reflex_full_at(doc, data, res.cases)[0]
     path = folder / name

@@ -14,8 +14,9 @@ Four studies, each labelled fit or prediction where test data are involved:
    (hn_pin.simulation.ANATOMICAL_LIMITS_DEG), and whether any run warns of an anatomical bound.
 3. Severity: the frontal kind's embedded pulse (hn_pin.pulses.NBDL_DEFAULT) scaled to 8, 12 and 15 g
    (peak and velocity change in proportion), the lumped neck (volunteer.toml) against the muscle neck
-   (volunteer_muscles.toml) and, a study, the muscle neck with the lumped set's severity law
-   (`with_lumped_severity_law`, and its 1 g brake): peak head flexion relative to T1. No data needed. With data, the same on
+   (volunteer_muscles.toml), each with and without its severity law, and the muscle neck with the lumped
+   set's proportional law (a study, `with_lumped_severity_law`): peak head flexion relative to T1, and each
+   neck's 1 g brake. No data needed. With data, the same on
    NBDL 15 g's own mean T1 motion (x, z and its pitch, which the embedded pulse lacks) with its excursion
    scaled by 8/15 and 12/15 (hn_pin.motion.BaseMotion.scaled): a stand-in for the lower-severity runs,
    which are not in the data.
@@ -43,6 +44,7 @@ from hn_pin.io import data_root, write_text_atomic
 from hn_pin.model import load_model
 from hn_pin.names import JOINT_LEVEL, NECK_JOINTS
 from hn_pin.params import absolute_files, load_toml
+from hn_pin.muscles import EMG_ANCHOR, SEVERITY_KEYS
 from hn_pin.passive import DEFAULT_CADAVER, DEFAULT_VOLUNTEER, PARAMS_DIR, load_passive
 from hn_pin.simulation import ANATOMICAL_LIMITS_DEG
 
@@ -125,17 +127,20 @@ def without_reflex_scaling(params: Path, folder: Path) -> Path:
     """A copy of volunteer set `params` in `folder` without reflex_full_at ([damping]'s or [muscles']): the
     reflex full at every severity (the seed's law), beside the set's own severity-scaled reflex."""
     def edit(doc):
-        for section in ("damping", "muscles"):
-            doc.get(section, {}).pop("reflex_full_at", None)
+        doc["damping"].pop("reflex_full_at", None)
+        for key in SEVERITY_KEYS:
+            doc.get("muscles", {}).pop(key, None)
     return _edited_copy(params, folder, f"{Path(params).stem}_full_reflex.toml", edit, "without reflex_full_at")
 
 
 def with_lumped_severity_law(params: Path, folder: Path) -> Path:
-    """A copy of Hill-muscle set `params` in `folder` with [muscles] reflex_full_at = volunteer.toml's
-    [damping] reflex_full_at (NBDL 15 g's stimulus): the lumped reflex's severity law on the muscles' reflex
-    (hn_pin.muscles), a study beside the shipped set, whose reflex is full at every severity."""
+    """A copy of Hill-muscle set `params` in `folder` with the lumped reflex's proportional severity law:
+    [muscles] reflex_full_at = volunteer.toml's [damping] reflex_full_at (NBDL 15 g's stimulus) and no low
+    anchor (hn_pin.muscles), a study beside the shipped set, whose ceiling is anchored on EMG."""
     full_at = load_toml(DEFAULT_VOLUNTEER)["damping"]["reflex_full_at"]
     def edit(doc):
+        for key in SEVERITY_KEYS[1:]:
+            doc["muscles"].pop(key, None)
         doc["muscles"]["reflex_full_at"] = {**full_at, "source": f"{DEFAULT_VOLUNTEER.name}'s [damping] reflex_full_at"}
     return _edited_copy(params, folder, f"{Path(params).stem}_scaled_reflex.toml", edit,
                         f"with the [damping] reflex_full_at of {DEFAULT_VOLUNTEER.name}")
@@ -143,32 +148,36 @@ def with_lumped_severity_law(params: Path, folder: Path) -> Path:
 
 def _severity_curves(hn, case_dir: Path | None = None) -> dict:
     """The severity runs of the two necks: the lumped set (its reflex scaled by the stimulus), the same with
-    the reflex full at every severity, the Hill-muscle set (its reflex full at every severity) and the same
-    with the lumped set's severity law (`with_lumped_severity_law`)."""
+    the reflex full at every severity, the Hill-muscle set (its reflex's ceiling anchored on EMG), the same
+    with the reflex full at every severity, and with the lumped set's proportional law
+    (`with_lumped_severity_law`)."""
     with tempfile.TemporaryDirectory() as tmp:
-        full, scaled = without_reflex_scaling(DEFAULT_VOLUNTEER, Path(tmp)), with_lumped_severity_law(MUSCLE_SET, Path(tmp))
-        return {"lumped (volunteer.toml)": severity(hn, DEFAULT_VOLUNTEER, case_dir),
-                "lumped, reflex full at every severity": severity(hn, full, case_dir),
-                "muscles (volunteer_muscles.toml)": severity(hn, MUSCLE_SET, case_dir),
-                "muscles, reflex scaled by the stimulus (not shipped)": severity(hn, scaled, case_dir)}
+        return {name: severity(hn, p, case_dir) for name, p in _volunteer_necks(Path(tmp)).items()}
+
+
+def _volunteer_necks(folder: Path) -> dict:
+    """Name -> parameter set of the severity study's five volunteer necks (copies made in `folder`)."""
+    return {"lumped (volunteer.toml)": DEFAULT_VOLUNTEER,
+            "lumped, reflex full at every severity": without_reflex_scaling(DEFAULT_VOLUNTEER, folder),
+            "muscles (volunteer_muscles.toml)": MUSCLE_SET,
+            "muscles, reflex full at every severity": without_reflex_scaling(MUSCLE_SET, folder),
+            "muscles, the lumped set's proportional law (not shipped)": with_lumped_severity_law(MUSCLE_SET, folder)}
 
 
 def _brake_sentence() -> str:
-    """Why the muscles' stimulus-scaled reflex is a study, not the shipped set: the 1 g brake of
-    pipelines.rebound alone (validation.defaults.brake_flexion_deg) with each volunteer neck."""
+    """What each volunteer neck does in the 1 g brake of pipelines.rebound alone
+    (validation.defaults.brake_flexion_deg), and why the muscles' proportional law is a study."""
     from validation.defaults import brake_flexion_deg
     with tempfile.TemporaryDirectory() as tmp:
-        scaled = with_lumped_severity_law(MUSCLE_SET, Path(tmp))
-        deg = {name: brake_flexion_deg(p) for name, p in (("lumped", DEFAULT_VOLUNTEER), ("muscles", MUSCLE_SET),
-                                                          ("scaled", scaled))}
-    return ("The last row is the muscle set with volunteer.toml's reflex_full_at in its [muscles] "
-            "(`validation.neck.with_lumped_severity_law`): the reflex's excitation above rest scaled by the "
-            "stimulus (`hn_pin.muscles`). It flattens the muscle neck's response, but it is not shipped: in "
-            f"`pipelines.rebound`'s 1 g brake alone (stimulus 3 % of NBDL's) its head flexes {deg['scaled']:.1f}° "
-            f"relative to T1, against {deg['muscles']:.1f}° for volunteer_muscles.toml and {deg['lumped']:.1f}° for "
-            "volunteer.toml (whose tone stiffness holds the head without the reflex). Neck-muscle EMG nears "
-            "saturation already at about 1.3 g (`hn_pin.passive`'s docstring), so a reflex this weak at 1 g has no "
-            "support; the muscle neck's flat severity response needs another structure (issue 17).")
+        deg = [(name, brake_flexion_deg(p)) for name, p in _volunteer_necks(Path(tmp)).items()]
+    return ("volunteer_muscles.toml's reflex has a ceiling, the most excitation it adds above rest, on the line "
+            f"from {EMG_ANCHOR[1]:g} at {EMG_ANCHOR[0]:g} m/s^2 (neck-muscle EMG of graded low-speed impacts, Kumar et "
+            "al. 2004, 2005) to full at NBDL 15 g's stimulus ([muscles] reflex_full_at, reflex_low_stimulus, "
+            "reflex_low_ceiling; `hn_pin.muscles`). The last row has the lumped set's proportional law instead (no "
+            "low anchor). Peak head flexion relative to T1 in `pipelines.rebound`'s 1 g brake alone (its stimulus 3 % "
+            "of NBDL's): " + "; ".join(f"{name} {v:.1f}°" for name, v in deg) + ". The proportional law flattens the "
+            "muscle neck's response most, but a 1 g brake then meets a ceiling of 3 % and the head falls forward; "
+            "the EMG-anchored ceiling is never reached in the brake, which runs as with the full reflex.")
 
 
 def _severity_rows(curves: dict) -> list[str]:
@@ -187,12 +196,12 @@ def _score(case_dir: Path, kind: str, params: Path, hn):
 
 
 # ------------------------------------------------------------------------------------------------ plots
-def _figure():
+def _figure(size=(6.4, 4.0), rect=(0.12, 0.13, 0.84, 0.78)):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    fig = Figure(figsize=(6.4, 4.0), dpi=90)
+    fig = Figure(figsize=size, dpi=90)
     FigureCanvasAgg(fig)
-    return fig, fig.add_axes((0.12, 0.13, 0.84, 0.78))
+    return fig, fig.add_axes(rect)
 
 
 def plot_chain(path: Path, m, rot, springs) -> None:
@@ -210,18 +219,24 @@ def plot_chain(path: Path, m, rot, springs) -> None:
     fig.savefig(path)
 
 
-def plot_severity(path: Path, curves: dict, title: str = "embedded frontal pulse scaled to 8, 12, 15 g",
-                  legend: dict | None = None) -> None:
-    fig, ax = _figure()
+def plot_severity(path: Path, curves: dict, title: str = "embedded frontal pulse scaled to 8, 12, 15 g") -> None:
+    """Each neck's head rotation relative to T1 at each severity: a line style per neck, a colour per severity,
+    the two keys below the axes."""
+    from matplotlib.lines import Line2D
+    fig, ax = _figure((6.4, 4.9), (0.12, 0.33, 0.84, 0.61))
     colors = {g: c for g, c in zip(SEVERITIES_G, ("tab:green", "tab:orange", "tab:red"))}
-    for (name, runs), ls in zip(curves.items(), ("-", ":", "--", "-."), strict=True):
+    styles = dict(zip(curves, ("-", ":", "--", "-.", (0, (1, 3))), strict=True))
+    for name, runs in curves.items():
         for g, t, y in runs:
-            ax.plot(t, np.degrees(y), ls=ls, color=colors[g], lw=1.4, label=f"{name}, {g:g} g")
+            ax.plot(t, np.degrees(y), ls=styles[name], color=colors[g], lw=1.4)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("head rotation relative to T1 (deg, flexion +)")
+    ax.set_ylabel("head rotation rel. T1 (deg, flexion +)")
     ax.set_title(title, fontsize=10)
     ax.grid(True, alpha=0.3)
-    ax.legend(**{"fontsize": 7, "ncol": 2, **(legend or {})})
+    necks = [Line2D([], [], color="k", ls=styles[n], lw=1.4, label=n) for n in curves]
+    pulses = [Line2D([], [], color=colors[g], lw=2.5, label=f"{g:g} g") for g in SEVERITIES_G]
+    fig.legend(handles=necks, loc="lower left", bbox_to_anchor=(0.02, 0.01), fontsize=7, frameon=False)
+    fig.legend(handles=pulses, loc="lower right", bbox_to_anchor=(0.98, 0.05), fontsize=7, frameon=False)
     fig.savefig(path)
 
 
@@ -278,8 +293,8 @@ def write(out: Path, data: Path | None) -> list[str]:
           "barely changes between 8 and 15 g (issue 17); a model with that signature has a ratio 8 g / 15 g "
           "near 1. volunteer.toml's reflex scales with the stimulus, the pulse's peak T1 acceleration, up to "
           "the full reflex at NBDL 15 g's ([damping] reflex_full_at, `hn_pin.passive.reflex_amplitude`: a "
-          "phenomenological law, hn-pin's assumption); the second row is the same set with the reflex full at "
-          "every severity (the seed's law), as volunteer_muscles.toml's is.", "",
+          "phenomenological law, hn-pin's assumption); the rows \"reflex full at every severity\" are the sets "
+          "without their severity law (the seed's law).", "",
           "| neck | " + " | ".join(f"{g:g} g" for g in SEVERITIES_G) + " | 8 g / 15 g |", "|---|" + "---|" * (len(SEVERITIES_G) + 1)]
     L += _severity_rows(curves)
     L += ["", _brake_sentence(), "", f"![severity]({PLOTS}/severity.png)", ""]
@@ -288,8 +303,7 @@ def write(out: Path, data: Path | None) -> list[str]:
         L += ["Not run: no validation data (--data or HN_PIN_DATA).", ""]
     else:
         on_case = _severity_curves(hn, data / NBDL)
-        plot_severity(plots / "severity_nbdl.png", on_case, "NBDL 15 g mean T1 motion, excursion scaled to 8, 12, 15 g",
-                      legend={"loc": "upper left", "ncol": 1, "fontsize": 6})
+        plot_severity(plots / "severity_nbdl.png", on_case, "NBDL 15 g mean T1 motion, excursion scaled to 8, 12, 15 g")
         L += [f"The frontal pipeline's T1 motion of `{NBDL}` (the tests' mean x, z and pitch: T1 pitches some 20° "
               "forward, which the embedded pulse does not) with its excursion from the initial state scaled by "
               f"g / {NBDL_G:g} (`hn_pin.motion.BaseMotion.scaled`); the {NBDL_G:g} g row is the pipeline's own run. "
