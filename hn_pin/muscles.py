@@ -117,7 +117,7 @@ class Control:
     #: the severity law's low anchor: the stimulus (m/s^2) and the reflex's ceiling there (1); (0, 0): the
     #: lumped reflex's proportional law ([muscles] reflex_low_stimulus, reflex_low_ceiling, optional)
     low_stimulus: float = 0.0
-    low_level: float = 0.0
+    low_ceiling: float = 0.0
     #: the reflex's ceiling for the run's stimulus (hn_pin.passive.PassiveJoints.for_stimulus): the reflex's
     #: excitation above rest is at most this
     amplitude: float = 1.0
@@ -125,9 +125,9 @@ class Control:
 
 def load_control(table, file) -> Control:
     """A [muscles] section: model = "hill", tone ("muscles" | "joint", default "muscles"), every quantity of
-    :data:`CONTROL_KEYS`, each within its bounds, and optionally reflex_full_at (m/s^2, > 0: the reflex's
-    severity scaling, module docstring); an unknown key, a wrong unit or a value out of bounds is a ParamError
-    naming the file and the key."""
+    :data:`CONTROL_KEYS`, each within its bounds, and optionally the reflex's severity law (:data:`SEVERITY_KEYS`,
+    module docstring); an unknown key, a wrong unit, a value out of bounds or a severity key without its
+    partners is a ParamError naming the file and the key."""
     if not isinstance(table, dict):
         raise ParamError(f"{file}: [muscles]: expected a table")
     check_keys(table, ("model", "tone") + SEVERITY_KEYS + tuple(k for k, *_ in CONTROL_KEYS), file, "muscles")
@@ -173,7 +173,7 @@ def _severity(table, file) -> dict:
                              "(at or above 0 and below reflex_full_at)")
         if not 0.0 <= c0 <= 1.0:
             raise ParamError(f"{file}: [muscles] reflex_low_ceiling: value {c0} must be within [0, 1]")
-        out.update(low_stimulus=s0, low_level=c0)
+        out.update(low_stimulus=s0, low_ceiling=c0)
     return out
 
 

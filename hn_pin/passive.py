@@ -501,7 +501,7 @@ class PassiveJoints:
         if m is None or not math.isfinite(m.full_at):
             return self
         return replace(self, muscles=replace(m, amplitude=reflex_amplitude(m.full_at, stimulus, "muscles",
-                                                                           m.low_stimulus, m.low_level)))
+                                                                           m.low_stimulus, m.low_ceiling)))
 
     def with_damping(self, damping) -> "PassiveJoints":
         """A copy with damping replaced: a Damping, or a number (constant, N.m.s/rad). The muscle stiffness

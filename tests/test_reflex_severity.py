@@ -142,7 +142,7 @@ def test_the_muscle_neck_meets_a_lower_ceiling_at_a_milder_pulse_and_holds_the_b
     setup = runner.build(None, "frontal", params=neck.MUSCLE_SET)
     m = setup.passive.muscles
     a = reflex_amplitude(m.full_at, setup.settings["reflex_stimulus_m_s2"] * 8.0 / neck.NBDL_G, "muscles",
-                         m.low_stimulus, m.low_level)
+                         m.low_stimulus, m.low_ceiling)
     assert 0.45 < a < 1.0
     setup.base = setup.base.scaled(8.0 / neck.NBDL_G)
     setup.passive = replace(setup.passive, muscles=replace(m, amplitude=a))
@@ -255,4 +255,4 @@ def test_the_rebounds_muscle_reflex_takes_its_strongest_pulses_stimulus(tmp_path
     for run in shipped.values():
         got = run.settings["muscle_reflex"]
         assert got["reflex_amplitude"] == reflex_amplitude(m.full_at, got["reflex_stimulus_m_s2"], "muscles",
-                                                           m.low_stimulus, m.low_level) < 1.0
+                                                           m.low_stimulus, m.low_ceiling) < 1.0
