@@ -42,7 +42,7 @@ from .torso import head_relative_to_torso
 
 __all__ = ["KINDS", "Kind", "Setup", "build", "case_reflex", "channel_code", "check_direction", "display",
            "embedded_base", "head_point_acceleration", "kind_of", "needed_codes", "prepare", "pulse_start",
-           "responses", "score", "score_many", "simulate"]
+           "reflex_amplitudes", "responses", "score", "score_many", "simulate"]
 
 NO_DATA = "no test data given (--data/--case)"
 DEG, MM = float(np.degrees(1.0)), 1e3
@@ -274,9 +274,7 @@ def build(case: Case | None, kind: str, *, params=None, dt: float = 1e-4, t1_ang
         settings["reflex_clock_start_s"] = float(reflex)
         settings["reflex_stimulus_m_s2"] = None if a is None else reflex_stimulus(a)
         passive = case_reflex(passive, settings)
-        settings["reflex_amplitude"] = passive.damping_law.amplitude  # 1: the full reflex (passive.Damping)
-        if passive.muscles is not None:   # the Hill muscles' reflex, scaled alike ([muscles] reflex_full_at)
-            settings["muscle_reflex_amplitude"] = passive.muscles.amplitude
+        settings.update(reflex_amplitudes(passive))
     if case is None:
         settings["note"] = "embedded default (no data given)"
     for name, (sp, why) in k.extra_unscored.items():
@@ -297,6 +295,16 @@ def case_reflex(passive, settings: dict):
     if start is None:
         return passive
     return passive.for_pulse(start, settings.get("reflex_stimulus_m_s2"))
+
+
+def reflex_amplitudes(passive) -> dict:
+    """run.json's record of a set's reflex for its pulse (`case_reflex`): ``reflex_amplitude``, the lumped
+    reflex's (1: full, hn_pin.passive.Damping), and for a set with Hill muscles ``muscle_reflex_amplitude``,
+    their reflex's ceiling (1: full, hn_pin.muscles)."""
+    out = {"reflex_amplitude": passive.damping_law.amplitude}
+    if passive.muscles is not None:
+        out["muscle_reflex_amplitude"] = passive.muscles.amplitude
+    return out
 
 
 def check_windows(case: Case, spec: Spec, specs: dict, t0: float, t_end: float) -> None:

@@ -27,7 +27,7 @@ from hn_pin.criteria import summary as criteria
 from hn_pin.model import load_model
 from hn_pin.motion import BaseMotion
 from hn_pin.passive import DEFAULT_VOLUNTEER, load_passive, reflex_stimulus
-from hn_pin.runner import case_reflex
+from hn_pin.runner import case_reflex, reflex_amplitudes
 from hn_pin.simulation import simulate_run
 
 from .common import check_output, check_steps, finish, main_guard, output, parser, report_warnings, view
@@ -48,7 +48,7 @@ def run_rear(params=None, dt=1e-4):
     reflex = {"reflex_clock_start_s": 0.0, "reflex_stimulus_m_s2": reflex_stimulus(np.cos(incline) * a)}
     passive = case_reflex(load_passive(params or DEFAULT_VOLUNTEER), reflex)
     run = simulate_run(base, passive, dt=dt, tone=True, hn=hn)
-    run.settings.update(reflex, reflex_amplitude=passive.damping_law.amplitude)
+    run.settings.update(reflex, **reflex_amplitudes(passive))
     return hn, run
 
 

@@ -217,6 +217,19 @@ def test_the_seeds_rear_scenario_scales_its_reflex_by_its_own_pulse(tmp_path):
     assert np.min(run.channels[C["head_t1_angle"]]) < np.min(full.channels[C["head_t1_angle"]]) - math.radians(5.0)
 
 
+def test_the_seeds_rear_scenario_records_the_muscles_ceiling_for_its_pulse():
+    """pipelines.rear with the muscle set: run.json's muscle_reflex_amplitude is the ceiling on the set's line
+    at the pulse's stimulus (about half: the seed's 27 m/s^2 sled lies near the EMG anchor), as runner-built
+    runs record it."""
+    from hn_pin.passive import reflex_amplitude
+    from pipelines import rear
+    m = load_passive(neck.MUSCLE_SET).muscles
+    _, run = rear.run_rear(neck.MUSCLE_SET, dt=1e-4)
+    want = reflex_amplitude(m.full_at, run.settings["reflex_stimulus_m_s2"], "muscles", m.low_stimulus, m.low_ceiling)
+    assert run.settings["muscle_reflex_amplitude"] == want and 0.45 < want < 0.5
+    assert run.settings["reflex_amplitude"] == 1.0   # its joint damping is constant: no lumped reflex
+
+
 def test_the_rebound_scales_each_pulses_reflex_by_that_pulse_alone():
     """pipelines.rebound: the brake and the rear impact each clock their own reflex, scaled by their own peak
     (1 g and 27 m/s^2). So the combined run is the brake-only run until the rear pulse starts (nothing of the
