@@ -783,21 +783,20 @@ def with_reflex_full_at(doc: dict, data, cases) -> tuple[dict, str]:
     peak = runner.build(case, kind, params=DEFAULT_CADAVER).settings.get("reflex_stimulus_m_s2")
     if peak is None:
         return doc, f"reflex_full_at not set: {cases[0]} has no reflex clock or no T1 acceleration"
-    source = (f"the stimulus of {cases[0]}, the case the reflex was identified on: the peak T1 acceleration of its "
-              "pulse as the pipeline drives it (hn_pin.runner.build's reflex_stimulus_m_s2), so the identified reflex "
-              "is full at that severity and scales in proportion below it (hn_pin.passive.Damping.for_stimulus): a "
-              "phenomenological severity law, hn-pin's assumption, for the NBDL volunteers' nearly "
-              "severity-independent peak flexion; neck-muscle EMG grows with the acceleration of graded impacts "
-              "(Kumar et al. 2004, Int J Crashworthiness 9:599; 2005, J NeuroEng Rehabil 2:11), but nears "
-              "saturation there far below NBDL's stimulus, so the law's magnitude has no measured source")
-    keys = {"reflex_full_at": {"value": peak, "unit": "m/s^2", "source": source}}
-    if section == "muscles":
+    stimulus = (f"the stimulus of {cases[0]}, the case the reflex was identified on: the peak T1 acceleration of its "
+                "pulse as the pipeline drives it (hn_pin.runner.build's reflex_stimulus_m_s2), ")
+    if section == "damping":
+        keys = {"reflex_full_at": {"value": peak, "unit": "m/s^2", "source": stimulus + (
+            "so the identified reflex is full at that severity and scales in proportion below it "
+            "(hn_pin.passive.Damping.for_stimulus): a phenomenological severity law, hn-pin's assumption, for the "
+            "NBDL volunteers' nearly severity-independent peak flexion; neck-muscle EMG grows with the acceleration "
+            "of graded impacts (Kumar et al. 2004, Int J Crashworthiness 9:599; 2005, J NeuroEng Rehabil 2:11), but "
+            "nears saturation there far below NBDL's stimulus, so the law's magnitude has no measured source")}}
+    else:
         from .muscles import EMG_ANCHOR
         s0, c0, why = EMG_ANCHOR
-        keys = {"reflex_full_at": {"value": peak, "unit": "m/s^2", "source": (
-                    f"the stimulus of {cases[0]}, the case the reflex was identified on: the peak T1 acceleration of "
-                    "its pulse as the pipeline drives it (hn_pin.runner.build's reflex_stimulus_m_s2), where the "
-                    "reflex's ceiling is full; below it the ceiling falls along the line to the low anchor "
+        keys = {"reflex_full_at": {"value": peak, "unit": "m/s^2", "source": stimulus + (
+                    "where the reflex's ceiling is full; below it the ceiling falls along the line to the low anchor "
                     "(hn_pin.muscles)")},
                 "reflex_low_stimulus": {"value": s0, "unit": "m/s^2", "source": why},
                 "reflex_low_ceiling": {"value": c0, "unit": "1", "source": why}}
