@@ -348,12 +348,14 @@ NSEG = 2
 #: chin (N), each segment's penetration (m), the total force's direction (x, z; 0 apart), each segment's force
 #: (N), 0, the chin centre (x, z) in the T1 frame (m).
 CONTACT_OUT = 10
+#: Columns of chain_frames' frames: x, z, pitch and the pitch's cosine and sine.
+FR = 5
 
 
 @_jit
 def chain_frames(q, xf, xi, frames, axes):
-    """The neck's frames in the T1 frame: frames[k] = (x, z, pitch) of coordinate k's frame after its own
-    motion (m, rad), axes[k] = (kind, a, b): for a revolute joint (0, x, z) its centre, for a prismatic one
+    """The neck's frames in the T1 frame: frames[k] = (x, z, pitch, cos pitch, sin pitch) of coordinate k's
+    frame after its own motion (m, rad; FR columns: the points on a frame share its turn), axes[k] = (kind, a, b): for a revolute joint (0, x, z) its centre, for a prismatic one
     (1, x, z) its unit direction. Each coordinate's frame is its parent's (k - 1; T1 for k = 0) moved by the
     joint's placement, then by the joint."""
     nn = xi[XI_NN]
@@ -375,6 +377,7 @@ def chain_frames(q, xf, xi, frames, axes):
             x += dx * q[k]
             z += dz * q[k]
         frames[k, 0], frames[k, 1], frames[k, 2] = x, z, phi
+        frames[k, 3], frames[k, 4] = math.cos(phi), math.sin(phi)
 
 
 @_jit
@@ -457,7 +460,7 @@ def point_position(f, px, pz, frames, p):
     if f < 0:
         p[0], p[1] = px, pz
         return
-    c, s = math.cos(frames[f, 2]), math.sin(frames[f, 2])
+    c, s = frames[f, 3], frames[f, 4]
     p[0] = frames[f, 0] + c * px + s * pz
     p[1] = frames[f, 1] - s * px + c * pz
 
@@ -623,7 +626,7 @@ def add_forces(q, v, xf, xi, tau, Dq, Dv, jac, slot=0):
     nn = xi[XI_NN]
     if xi[XI_CONTACT] == 0 and xi[XI_NM] == 0:
         return
-    frames, axes = np.empty((nn, 3)), np.empty((nn, 3))
+    frames, axes = np.empty((nn, FR)), np.empty((nn, 3))
     chain_frames(q, xf, xi, frames, axes)
     nm = xi[XI_NM]
     if nm > 0:
@@ -661,7 +664,7 @@ def contact_history(Q, V, xf, xi, out, seg):
     """contact_state at every row of Q, V (n, nn): its summary out (n, CONTACT_OUT) (for hn_pin.channels) and
     each segment's element seg (n, NSEG, 7)."""
     nn = xi[XI_NN]
-    frames, axes, nJ = np.empty((nn, 3)), np.empty((nn, 3)), np.empty((NSEG, nn))
+    frames, axes, nJ = np.empty((nn, FR)), np.empty((nn, 3)), np.empty((NSEG, nn))
     for i in range(Q.shape[0]):
         chain_frames(Q[i], xf, xi, frames, axes)
         contact_state(Q[i], V[i], xf, xi, frames, axes, out[i], seg[i], nJ)
@@ -685,7 +688,7 @@ def muscle_history(Q, V, A, xf, xi, out):
     """muscles_at at every row of Q, V (n, nn) with activations A (n, nm): out (n, nm, 3) (for
     hn_pin.channels)."""
     nn = xi[XI_NN]
-    frames, axes = np.empty((nn, 3)), np.empty((nn, 3))
+    frames, axes = np.empty((nn, FR)), np.empty((nn, 3))
     tau, d = np.empty(nn), np.empty((nn, nn))
     for i in range(Q.shape[0]):
         chain_frames(Q[i], xf, xi, frames, axes)
@@ -697,7 +700,7 @@ def muscle_points(Q, xf, xi, out):
     """The muscles' path points in the T1 frame at every row of Q (n, nn): out (n, n_points, 3) (x, y, z; m)
     (for the playback)."""
     nn, npts, opf, opt = xi[XI_NN], xi[XI_NP], xi[XI_OPF], xi[XI_OPTS]
-    frames, axes = np.empty((nn, 3)), np.empty((nn, 3))
+    frames, axes = np.empty((nn, FR)), np.empty((nn, 3))
     p = np.empty(2)
     for i in range(Q.shape[0]):
         chain_frames(Q[i], xf, xi, frames, axes)
@@ -714,7 +717,7 @@ def muscle_energy(q, xf, xi):
     and the active force are not conservative)."""
     nn, nm, om = xi[XI_NN], xi[XI_NM], xi[XI_OMUS]
     tfp = xf[xi[XI_OFP]:]
-    frames, axes = np.empty((nn, 3)), np.empty((nn, 3))
+    frames, axes = np.empty((nn, FR)), np.empty((nn, 3))
     chain_frames(q, xf, xi, frames, axes)
     g, pa, pb = np.empty(nn), np.empty(2), np.empty(2)
     e = 0.0
@@ -733,7 +736,7 @@ def muscle_statics(q, xf, xi, G, Fa, Fp, L):
     (for the muscle tone's static optimisation and the reflexes' rest lengths, hn_pin.muscles)."""
     nn, nm, om = xi[XI_NN], xi[XI_NM], xi[XI_OMUS]
     tfl, tfp = xf[xi[XI_OFL]:], xf[xi[XI_OFP]:]
-    frames, axes = np.empty((nn, 3)), np.empty((nn, 3))
+    frames, axes = np.empty((nn, FR)), np.empty((nn, 3))
     chain_frames(q, xf, xi, frames, axes)
     pa, pb = np.empty(2), np.empty(2)
     fv0, _ = hermite(xf[xi[XI_OFV]:], 0.0)
