@@ -7,6 +7,7 @@ units are the caller's (its label says which).
 """
 from __future__ import annotations
 
+import textwrap
 import threading
 from pathlib import Path
 
@@ -16,13 +17,41 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
-__all__ = ["MAIN_EXTENSORS", "MAIN_FLEXORS", "activation_plot", "joint_points", "posture_strip", "time_plot"]
+__all__ = ["MAIN_EXTENSORS", "MAIN_FLEXORS", "activation_plot", "fit_title", "joint_points", "posture_strip",
+           "time_plot"]
 
 DPI = 90
 #: zlib level of the PNG files: 1 encodes several times faster than PIL's default 6, for files a few per cent
 #: larger (a time plot is ~40 kB either way).
 PNG = {"compress_level": 1}
 _local = threading.local()
+#: Axes of a time plot (figure fractions: left, bottom, width, height) for a one-line title.
+TIME_AXES = (0.12, 0.13, 0.85, 0.79)
+#: Axes of the activation plot, its key to the right.
+ACTIVATION_AXES = (0.12, 0.13, 0.6, 0.79)
+
+
+def fit_title(ax, title: str, fontsize: float = 10) -> int:
+    """Set ax's title, wrapped at spaces onto as few lines as keep it inside its figure (a title is centred
+    on its axes; a 100-character channel title overflows a 6.4 in figure), and lower the axes' top by the
+    added lines' height so the title stays clear of them. Returns the number of lines."""
+    fig = ax.figure
+    renderer = fig.canvas.get_renderer()
+    box = ax.get_position()
+    centre = 0.5 * (box.x0 + box.x1) * fig.bbox.width
+    room = 2.0 * min(centre, fig.bbox.width - centre) - 4.0  # px: a title centred on the axes, a margin
+    text = ax.set_title(title, fontsize=fontsize)
+    width = text.get_window_extent(renderer).width
+    chars = len(title)
+    while width > room and chars > 10:
+        chars = min(chars - 1, int(chars * room / width))
+        text.set_text(textwrap.fill(title, chars, break_long_words=False))
+        width = text.get_window_extent(renderer).width
+    lines = text.get_text().count("\n") + 1
+    if lines > 1:  # the added lines' height, in figure fractions
+        drop = (lines - 1) * 1.2 * fontsize / 72.0 / fig.get_figheight()
+        ax.set_position((box.x0, box.y0, box.width, box.height - drop))
+    return lines
 
 
 def joint_points(hn, q) -> tuple[np.ndarray, np.ndarray]:
@@ -76,7 +105,7 @@ def posture_strip(path: Path, hn, t, q_full, n: int = 6, title: str = "") -> Pat
     ax.set_xlabel("x - x_T1 (m), each instant shifted right; tick = its T1 origin")
     ax.set_ylabel("z - z_T1 (m)")
     ax.grid(alpha=0.3, axis="y")
-    ax.set_title(title or "posture", fontsize=10)
+    fit_title(ax, title or "posture")
     fig.savefig(path, dpi=DPI, pil_kwargs=PNG)
     return path
 
@@ -87,8 +116,9 @@ def _time_axes():
     if fa is None:
         fig = Figure(figsize=(6.4, 3.8), dpi=DPI)
         FigureCanvasAgg(fig)
-        fa = _local.time_fig = (fig, fig.add_axes((0.12, 0.13, 0.85, 0.79)))
+        fa = _local.time_fig = (fig, fig.add_axes(TIME_AXES))
     fig, ax = fa
+    ax.set_position(TIME_AXES)  # the previous plot's title may have lowered its top
     for a in list(ax.lines) + list(ax.collections) + list(ax.patches) + list(ax.texts):
         a.remove()
     if ax.get_legend() is not None:
@@ -115,7 +145,7 @@ def time_plot(path: Path, title: str, ylabel: str, model=None, test=None, corrid
     if model is not None:
         ax.plot(model[0], model[1], color="tab:red", lw=1.8, ls="--", label="hn-pin")
     ax.autoscale_view()
-    ax.set_title(title, fontsize=10)
+    fit_title(ax, title)
     ax.set_xlabel("time (s)")
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
@@ -140,11 +170,11 @@ def activation_plot(path: Path, t, activation: dict, title: str = "") -> Path:
         raise ValueError("activation_plot: none of the main flexors or extensors is in the run")
     fig = Figure(figsize=(6.4, 3.8), dpi=DPI)
     FigureCanvasAgg(fig)
-    ax = fig.add_axes((0.12, 0.13, 0.6, 0.79))
+    ax = fig.add_axes(ACTIVATION_AXES)
     for n, ls in shown:
         ax.plot(t, activation[n], ls=ls, lw=1.3, label=("flexor " if ls == "-" else "extensor ") + n)
     ax.set_ylim(0.0, 1.02)
-    ax.set_title(title or "activations of the main flexors and extensors", fontsize=10)
+    fit_title(ax, title or "activations of the main flexors and extensors")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("activation (1)")
     ax.grid(True, alpha=0.3)

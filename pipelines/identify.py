@@ -204,6 +204,8 @@ def plot_convergence(path: Path, res: idf.Result) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from hn_pin.plots import fit_title
     n_c = len(res.cases)
     runs = np.array([(e.index + 1) * n_c for e in res.history])
     f = np.array([e.objective for e in res.history])
@@ -212,7 +214,7 @@ def plot_convergence(path: Path, res: idf.Result) -> None:
     ax.plot(runs, np.minimum.accumulate(f), "-", color="C0", label="best so far")
     ax.set_xlabel("model runs")
     ax.set_ylabel("objective (1 - rating + penalties)")
-    ax.set_title(f"identify {res.space.set} on {', '.join(res.cases)} ({res.method}, seed {res.seed})", fontsize=9)
+    fit_title(ax, f"identify {res.space.set} on {', '.join(res.cases)} ({res.method}, seed {res.seed})", fontsize=9)
     ax.set_ylim(min(f) - 0.02, min(float(np.percentile(f, 95)), 1.2) + 0.02)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
