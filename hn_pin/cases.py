@@ -381,7 +381,32 @@ def _read_corridor(name: str, path: Path) -> Corridor:
     if list(t.columns) != ["value"]:
         raise DataError(f"columns {[TIME, *t.columns]}, expected exactly ['time_s', 'value']",
                         path=path, column=next((c for c in t.columns if c != "value"), "value"), line=1)
+    _check_corridor_time(t.time, path)
     return Corridor(name, path, t.time, t.columns["value"])
+
+
+#: A corridor polygon's time runs back over at least this share of its span (the return along the other bound).
+POLYGON_RETURN = 0.5
+
+
+def _check_corridor_time(time: np.ndarray, path: Path) -> None:
+    """A corridor file is a curve (time strictly increasing, e.g. ``*_humm_average``) or a polygon traced
+    forward along one bound and back along the other (its time runs back over at least POLYGON_RETURN of its
+    span; digitizing jitter may turn it a few times more). Anything else, a curve with unsorted or duplicate
+    times, is a DataError naming the first row out of order."""
+    step = np.diff(time)
+    if np.all(step > 0):
+        return
+    span = float(np.max(time) - np.min(time))
+    back = float(np.sum(-step[step < 0]))
+    if span > 0 and back >= POLYGON_RETURN * span:
+        return
+    k = int(np.argmax(step <= 0)) + 1
+    what = "duplicate time" if step[k - 1] == 0 else "time goes backwards"
+    raise DataError(f"{what}: {float(time[k])!r} s after {float(time[k - 1])!r} s, and time runs back over only "
+                    f"{100 * back / span if span > 0 else 0:.0f} % of its span: expected a curve (time strictly "
+                    "increasing) or a corridor polygon (forward along one bound, back along the other)",
+                    path=path, column=TIME, line=k + 2)
 
 
 def _check_units(ch: Runs | Corridor) -> None:
@@ -624,6 +649,11 @@ def _check_tables(meta: dict, toml: Path) -> None:
                 raise DataError(f"{where}: unknown key {k!r} (allowed: {', '.join(allowed)})", path=toml)
     unknown("case.toml", meta, TABLES)
     unknown("[case]", meta.get("case", {}), CASE_KEYS)
+    tests = meta.get("case", {}).get("tests")
+    if tests is not None and not (isinstance(tests, list) and tests and all(isinstance(x, str) and x for x in tests)
+                                  and len(set(tests)) == len(tests)):
+        raise DataError(f"[case] tests is {tests!r}, expected a list of distinct test names (the test columns of "
+                        'every runs file, e.g. ["nhtsa_1635", "nhtsa_1636"])', path=toml)
     unknown("[channels]", meta.get("channels", {}), CHANNEL_KEYS)
     unknown("[input]", meta.get("input", {}), INPUT_KEYS)
     for ax in ("x", "z", "pitch"):
@@ -838,6 +868,13 @@ def _check_response(case, toml, name, r, measured) -> None:
                                 "CG; t1: the load cell in the T1 frame, from T1's origin)", path=toml)
     elif not isinstance(r["channel"], str):
         raise DataError(f"{where} channel is {r['channel']!r}, expected a model channel code", path=toml)
+    else:
+        from .channels import ChannelError, describe
+        try:
+            describe(r["channel"])
+        except ChannelError:
+            raise DataError(f"{where} channel is {r['channel']!r}, not a channel hn-pin writes (expected a code of "
+                            "hn_pin.channels.CHANNELS or a muscle's: docs/cases.md)", path=toml) from None
     if "reference" in r:
         _choice(toml, f"{where} reference", r["reference"], REFERENCES)
     _choice(toml, f"{where} cfc", r.setdefault("cfc", 0), CFC_CLASSES)

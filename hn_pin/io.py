@@ -292,8 +292,8 @@ def check_output_path(path, *, protected: Mapping[str, object] | None = None, fo
       - a path that is, holds or lies inside a ``protected`` folder (label -> path, e.g. {"--case": C}),
         the current working directory, the user's home or the filesystem root, or that is or holds a
         file the run reads (:func:`note_input`; paths resolved, symlinks followed);
-      - an existing file, or a path below a file (``a_file/sub``), one whose parent cannot be created or
-        written (``/proc/x/y``), or a name too long for its filesystem (with the temporary sibling's
+      - an existing file, a mount point (a finished run renames its folder into place), or a path below a
+        file (``a_file/sub``), one whose parent cannot be created or written (``/proc/x/y``), or a name too long for its filesystem (with the temporary sibling's
         ``.NAME.<hex>.tmp`` around it).
     Refused unless ``force``: an existing, non-empty folder that is not a previous run (no RUN_MARKER).
     Creates nothing (whether the parent folders can be made is tried with a probe folder, removed).
@@ -309,6 +309,9 @@ def check_output_path(path, *, protected: Mapping[str, object] | None = None, fo
             if not path.is_dir():
                 raise DataError(f"exists and is not a folder (expected {option} to name an output folder)",
                                 path=path)
+            if os.path.ismount(path):  # the finished run replaces --out by renaming, which a mount point refuses
+                raise DataError(f"is a mount point, which a finished run cannot replace (expected {option} to name "
+                                f"a folder inside it, e.g. {path / 'run'})", path=path)
             empty = next(path.iterdir(), None) is None
             if not (empty or is_previous_run(path) or force):
                 raise DataError(f"folder exists, is not empty and is not a previous hn-pin run (it has no "

@@ -34,6 +34,7 @@ from .j211 import cfc_filter
 from .model import HeadNeck, load_model
 from .motion import BaseMotion, from_acceleration, from_position
 from .names import BODIES, LEVELS, level
+from .params import ParamError
 from .passive import DEFAULT_CADAVER, DEFAULT_VOLUNTEER, load_passive, reflex_stimulus
 from .planar import rotate_y
 from .scores import Band, Curve, Polygon, Response, score_responses, score_runs
@@ -176,6 +177,19 @@ def _base(t, axes: dict, frame: str, pitch0: float, source: str) -> BaseMotion:
     return BaseMotion(pp["x"], pp["z"], pp["pitch"], source=source)
 
 
+def _check_extension(t, t_end: float, n_arrays: int, path) -> None:
+    """A DataError naming [case] t_end_s when continuing the record to t_end at its own sampling would take
+    more memory than a run may (hn_pin.simulation.MAX_RUN_BYTES): checked before the record is built."""
+    from .simulation import MAX_RUN_BYTES
+    dt = float(np.mean(np.diff(t)))
+    n = (t_end - t[-1]) / dt
+    need = 8.0 * 2 * (n_arrays + 1) * n  # time and each axis, the tail and the joined copy
+    if need > MAX_RUN_BYTES:
+        raise DataError(f"[case] t_end_s = {t_end:g} s continues the input record (to {t[-1]:g} s, a sample every "
+                        f"{dt:g} s) by {n:.3g} samples, about {need / 1024**3:.3g} GiB; the limit is "
+                        f"{MAX_RUN_BYTES / 1024**3:g} GiB (expected a run near the test's duration)", path=path)
+
+
 def _extend(t, arrays: dict, t_end: float):
     """The record continued to t_end at constant velocity: accelerations 0, displacements linear."""
     dt = float(np.mean(np.diff(t)))
@@ -245,11 +259,15 @@ def build(case: Case | None, kind: str, *, params=None, dt: float = 1e-4, t1_ang
     for a in drop_inputs:
         arrays.pop(a, None)
     settings.update({f"t1_{a}_input": a in arrays for a in ("x", "z", "pitch")}, subject=subject)
+    if t_end is not None and not t_end >= t[0] + dt:  # a run of no step: the key that sets it named
+        raise DataError(f"[case] t_end_s = {t_end:g} s, expected a time after the input record's start "
+                        f"{t[0]:g} s by at least one step ({dt:g} s)", path=case.path if case else None)
     if after == "constant_velocity":
         if t_end is not None and t_end > t[-1]:
+            _check_extension(t, t_end, len(arrays), case.path if case else None)
             t, arrays = _extend(t, arrays, t_end)
         n = int(np.floor((t[-1] - t[0]) / dt + 1e-9))
-        t_run = t[0] + n * dt
+        t_run = t[0] + n * dt if t_end is None or t_end >= t[-1] else t_end  # a t_end_s within the record: honoured
     else:
         if t_end is not None and t_end > t[-1] + 1e-9:
             raise DataError(f"[case] t_end_s = {t_end:g} s is past the input record's end {t[-1]:g} s, and "
@@ -258,7 +276,8 @@ def build(case: Case | None, kind: str, *, params=None, dt: float = 1e-4, t1_ang
         t_run = t_end
     base = _base(t, arrays, frame, pitch0, source)
     volunteer = subject == "volunteer"
-    passive = load_passive(params or (DEFAULT_VOLUNTEER if volunteer else DEFAULT_CADAVER))
+    params_file = params or (DEFAULT_VOLUNTEER if volunteer else DEFAULT_CADAVER)
+    passive = load_passive(params_file)
     t_stop = base.t_end if t_run is None else t_run
     if volunteer and reflex is not None:
         where = case.path if case is not None else None
@@ -273,7 +292,10 @@ def build(case: Case | None, kind: str, *, params=None, dt: float = 1e-4, t1_ang
                 a = None
         settings["reflex_clock_start_s"] = float(reflex)
         settings["reflex_stimulus_m_s2"] = None if a is None else reflex_stimulus(a)
-        passive = case_reflex(passive, settings)
+        try:
+            passive = case_reflex(passive, settings)
+        except ParamError as exc:  # the set asks for a stimulus the case's pulse does not have: both named
+            raise ParamError(f"{params_file}: {exc} (the case: {case.path if case else 'the embedded pulse'})") from None
         settings.update(reflex_amplitudes(passive))
     if case is None:
         settings["note"] = "embedded default (no data given)"

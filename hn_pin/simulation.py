@@ -30,7 +30,7 @@ from .forces import Forces
 
 
 __all__ = ["ANATOMICAL_LIMITS_DEG", "HEAD_T1_LIMIT_DEG", "MAX_RUN_BYTES", "Run", "RunError", "SEGMENT_ROM_DEG", "initial_posture",
-           "run_bytes", "run_warnings", "simulate_run"]
+           "reflex_warnings", "run_bytes", "run_warnings", "simulate_run"]
 
 
 class RunError(UserError):
@@ -121,6 +121,19 @@ def _spans(mask):
 _BEYOND_TESTED = {"exp": "linear", "exp2": "its stiffening second stage extrapolated"}
 
 
+def reflex_warnings(forces, duration: float) -> list[str]:
+    """A warning for each reflex of active Hill muscles whose neural delay (hn_pin.muscles.Control) is not
+    shorter than the run (s): that reflex never acts in it (a parameter set may hold such a delay, a run
+    that short may be meant; it is said, not refused)."""
+    mus = forces.muscles
+    if mus is None or mus.mode != "active":
+        return []
+    c = mus.control
+    return [f"{forces.source or 'the parameter set'}: [muscles] delay_{n} = {d:g} s is not shorter than the run "
+            f"({duration:g} s): the {n} reflex never acts in it"
+            for n, d in (("vestibular", c.delay_vestibular), ("stretch", c.delay_stretch)) if d >= duration]
+
+
 def run_warnings(t, q, springs, head_t1=None) -> list[str]:
     """Warnings for the joint rotations q (rad, shape (n, 8), from the neutral posture, flexion +) at
     times t (s), with their spring laws (passive.SpringLaws):
@@ -204,8 +217,10 @@ def simulate_run(base: BaseMotion, passive, t_end: float | None = None, dt: floa
                 "urdf": str(hn.urdf.name), "passive": getattr(passive, "source", ""),
                 "chin_chest_contact": forces.contact.source if forces.contact is not None else False,
                 "muscles": forces.muscles.mode if forces.muscles is not None else "none"}
+    late = reflex_warnings(forces, t_end - base.t0)
     if hn_run is hn:
-        return Run(traj, ch, tau_tone, q0, settings, run_warnings(traj.t, traj.q, passive.springs), forces=forces)
+        return Run(traj, ch, tau_tone, q0, settings, run_warnings(traj.t, traj.q, passive.springs) + late,
+                   forces=forces)
     rot = np.asarray(hn_run.levels)[:, 2]
     rtraj = Trajectory(traj.t, traj.q[:, rot], traj.v[:, rot], traj.max_local_error,
                        None if traj.a is None else traj.a[:, rot], traj.act, traj.muscle_state)
@@ -214,4 +229,4 @@ def simulate_run(base: BaseMotion, passive, t_end: float | None = None, dt: floa
                                "tension_N_m": tr.tension, "compression_N_m": tr.compression,
                                "damping_shear_N_s_m": tr.c_shear, "damping_axial_N_s_m": tr.c_axial}
     return Run(rtraj, ch, tau_tone[rot], np.concatenate([q0[:hn.nb], q0[hn.nb:][rot]]), settings,
-               run_warnings(rtraj.t, rtraj.q, passive.springs), full=traj, full_tone=tau_tone, forces=forces)
+               run_warnings(rtraj.t, rtraj.q, passive.springs) + late, full=traj, full_tone=tau_tone, forces=forces)

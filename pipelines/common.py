@@ -712,10 +712,12 @@ def full_configurations(run) -> np.ndarray:
 
 def main_guard(fn):
     """Run a pipeline's main: an error the user caused (hn_pin.errors.UserError) prints one clear line and
-    exits 2, not a traceback; Ctrl-C prints `interrupted` (exit 130), SIGTERM `terminated` (exit 143), an
-    output folder being written is then removed (hn_pin.io.output_dir) and a previous one kept. Anything
-    else is a bug and keeps its traceback."""
+    exits 2, not a traceback; a file of hn-pin's own missing (hn_pin.resources.ResourceError: a broken
+    installation, not the user's input) one line too, exit 1; Ctrl-C prints `interrupted` (exit 130),
+    SIGTERM `terminated` (exit 143), an output folder being written is then removed (hn_pin.io.output_dir)
+    and a previous one kept. Anything else is a bug and keeps its traceback."""
     from hn_pin.errors import UserError
+    from hn_pin.resources import ResourceError
     forget_inputs()               # what this run reads, it records anew (hn_pin.io.note_input)
     with signals_guarded():
         try:
@@ -726,6 +728,10 @@ def main_guard(fn):
             with signals_quiet():
                 print(f"error: {exc}", file=sys.stderr)
                 return 2
+        except ResourceError as exc:
+            with signals_quiet():
+                print(f"error: {exc}", file=sys.stderr)
+                return 1
         except KeyboardInterrupt:
             with signals_quiet():
                 print("interrupted", file=sys.stderr)
