@@ -365,7 +365,8 @@ def _key(meta: dict, toml: Path, table: str, key: str, kind: type):
     tbl = meta.get(table)
     value = tbl.get(key) if isinstance(tbl, dict) else None
     if not isinstance(value, kind):
-        raise DataError(f"[{table}] {key} is {value!r}, expected a {kind.__name__}", path=toml)
+        what = "missing" if value is None else f"is {value!r}"
+        raise DataError(f"[{table}] {key} {what}, expected a {kind.__name__}", path=toml)
     return value
 
 

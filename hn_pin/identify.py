@@ -217,7 +217,7 @@ class Space:
 def load_space(path) -> Space:
     path = Path(path)
     try:
-        doc = load_toml(path)
+        doc = load_toml(path, what="identification space")
     except UserError as exc:
         raise IdentifyError(str(exc)) from None
     return space_from_doc(doc, path)

@@ -176,7 +176,7 @@ def default_path() -> Path:
 def load_muscles(path: Path | str | None = None) -> MuscleData:
     """Read and check a muscle file (default: the shipped one)."""
     path = Path(path) if path is not None else default_path()
-    return _parse(load_toml(path), path)
+    return _parse(load_toml(path, what="muscle file"), path)
 
 
 def loads_muscles(text: str, name: str = "<muscle file>") -> MuscleData:

@@ -132,7 +132,7 @@ def load_spec(path) -> Spec:
     """Read and check a sweep spec file (see the module docstring)."""
     path = Path(path)
     try:
-        doc = load_toml(path)
+        doc = load_toml(path, what="sweep spec")
     except UserError as exc:
         raise SpecError(str(exc)) from None
     return spec_from_doc(doc, path)

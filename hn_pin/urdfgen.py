@@ -34,7 +34,7 @@ COLOR = {"t1": "0.55 0.55 0.6 1", "c0": "0.93 0.80 0.68 1", "vertebra": "0.95 0.
 def read_table(path: Path = TABLE) -> dict:
     """The table in SI: {body: {mass, inertia(ixx, iyy, izz), b, e, p, r0, rest_angle}} (kg, kg m^2, m, rad),
     and under "landmarks" {name: (body, x, z)} (m) for those of LANDMARKS it defines."""
-    raw = load_toml(path)
+    raw = load_toml(path, what="model description")
     check_keys(raw, ("bodies", "landmarks"), path, "top level", "section")
     bodies = raw.get("bodies", {})
     if not isinstance(bodies, dict):

@@ -178,3 +178,19 @@ def test_a_reflex_delay_not_shorter_than_the_run_is_warned(tmp_path):
                     "reflex never acts in it"]
     shipped = simulate_run(base, load_passive(PARAMS_DIR / "volunteer_muscles.toml"), t_end=base.t0 + 0.3, dt=1e-4)
     assert not [w for w in shipped.warnings if "never acts" in w]
+
+
+def test_messages_say_what_is_missing_and_what_file_it_is(data_dir, tmp_path):
+    """A missing [case] id said 'is None'; a sweep spec, a space, a muscle file or a model description that
+    cannot be read were each 'parameter file'."""
+    from hn_pin import identify, muscledata, sweep, urdfgen
+    c = _copy(data_dir, tmp_path, NBDL)
+    p = c / "case.toml"
+    p.write_text(p.read_text().replace('id = "nbdl-15g-frontal"\n', "", 1))
+    with pytest.raises(DataError, match=r"\[case\] id missing, expected a str"):
+        load_case(c)
+    gone = tmp_path / "gone.toml"
+    for load, what in ((sweep.load_spec, "sweep spec"), (identify.load_space, "identification space"),
+                       (muscledata.load_muscles, "muscle file"), (urdfgen.read_table, "model description")):
+        with pytest.raises(Exception, match=f"{gone}: cannot read {what}: "):
+            load(gone)
