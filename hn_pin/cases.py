@@ -258,6 +258,10 @@ def load_case(folder) -> Case:
                                     f"also by {found[0]} (expected one source)", path=toml)
                 ch, group = _read_isomme(name, iso, toml), ISOMME_GROUP
             else:
+                folders = [p for p in tried if p.is_dir()]
+                if not found and folders:
+                    raise DataError(f"[channels] {role}: channel {name!r}: {folders[0]} is a folder, expected a CSV "
+                                    "file", path=toml)
                 if len(found) != 1:
                     what = "found in none of" if not found else "ambiguous, found in several of"
                     more = " (nor named in [isomme] channels)" if iso["channels"] or iso["dataset"] else ""

@@ -194,3 +194,11 @@ def test_messages_say_what_is_missing_and_what_file_it_is(data_dir, tmp_path):
                        (muscledata.load_muscles, "muscle file"), (urdfgen.read_table, "model description")):
         with pytest.raises(Exception, match=f"{gone}: cannot read {what}: "):
             load(gone)
+
+
+def test_a_folder_in_a_channel_files_place_is_named(data_dir, tmp_path):
+    c = _copy(data_dir, tmp_path, NBDL)
+    (c / "channels" / "head_x.csv").unlink()
+    (c / "channels" / "head_x.csv").mkdir()
+    with pytest.raises(DataError, match=r"channel 'head_x': .*head_x\.csv is a folder, expected a CSV file"):
+        load_case(c)
