@@ -293,8 +293,8 @@ def check_output_path(path, *, protected: Mapping[str, object] | None = None, fo
         the current working directory, the user's home or the filesystem root, or that is or holds a
         file the run reads (:func:`note_input`; paths resolved, symlinks followed);
       - an existing file, a mount point (a finished run renames its folder into place), or a path below a
-        file (``a_file/sub``), one whose parent cannot be created or written (``/proc/x/y``), or a name too long for its filesystem (with the temporary sibling's
-        ``.NAME.<hex>.tmp`` around it).
+        file (``a_file/sub``), one whose parent cannot be created or written (``/proc/x/y``), or a name too
+        long for its filesystem (with the temporary sibling's ``.NAME.<hex>.tmp`` around it).
     Refused unless ``force``: an existing, non-empty folder that is not a previous run (no RUN_MARKER).
     Creates nothing (whether the parent folders can be made is tried with a probe folder, removed).
     """

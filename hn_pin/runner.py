@@ -177,22 +177,18 @@ def _base(t, axes: dict, frame: str, pitch0: float, source: str) -> BaseMotion:
     return BaseMotion(pp["x"], pp["z"], pp["pitch"], source=source)
 
 
-def _check_extension(t, t_end: float, n_arrays: int, path) -> None:
-    """A DataError naming [case] t_end_s when continuing the record to t_end at its own sampling would take
-    more memory than a run may (hn_pin.simulation.MAX_RUN_BYTES): checked before the record is built."""
+def _extend(t, arrays: dict, t_end: float, path=None):
+    """The record continued to t_end at constant velocity: accelerations 0, displacements linear. A
+    continuation that would take more memory than a run may (hn_pin.simulation.MAX_RUN_BYTES) is a DataError
+    naming [case] t_end_s (in `path`), raised before anything is allocated."""
     from .simulation import MAX_RUN_BYTES
     dt = float(np.mean(np.diff(t)))
     n = (t_end - t[-1]) / dt
-    need = 8.0 * 2 * (n_arrays + 1) * n  # time and each axis, the tail and the joined copy
+    need = 8.0 * 2 * (len(arrays) + 1) * n  # time and each axis, the tail and the joined copy
     if need > MAX_RUN_BYTES:
         raise DataError(f"[case] t_end_s = {t_end:g} s continues the input record (to {t[-1]:g} s, a sample every "
                         f"{dt:g} s) by {n:.3g} samples, about {need / 1024**3:.3g} GiB; the limit is "
                         f"{MAX_RUN_BYTES / 1024**3:g} GiB (expected a run near the test's duration)", path=path)
-
-
-def _extend(t, arrays: dict, t_end: float):
-    """The record continued to t_end at constant velocity: accelerations 0, displacements linear."""
-    dt = float(np.mean(np.diff(t)))
     tail = np.arange(t[-1] + dt, t_end + dt / 2, dt)
     if tail.size == 0:
         return t, arrays
@@ -259,20 +255,20 @@ def build(case: Case | None, kind: str, *, params=None, dt: float = 1e-4, t1_ang
     for a in drop_inputs:
         arrays.pop(a, None)
     settings.update({f"t1_{a}_input": a in arrays for a in ("x", "z", "pitch")}, subject=subject)
+    where = case.path if case is not None else None
     if t_end is not None and not t_end >= t[0] + dt:  # a run of no step: the key that sets it named
         raise DataError(f"[case] t_end_s = {t_end:g} s, expected a time after the input record's start "
-                        f"{t[0]:g} s by at least one step ({dt:g} s)", path=case.path if case else None)
+                        f"{t[0]:g} s by at least one step ({dt:g} s)", path=where)
     if after == "constant_velocity":
         if t_end is not None and t_end > t[-1]:
-            _check_extension(t, t_end, len(arrays), case.path if case else None)
-            t, arrays = _extend(t, arrays, t_end)
+            t, arrays = _extend(t, arrays, t_end, where)
         n = int(np.floor((t[-1] - t[0]) / dt + 1e-9))
         t_run = t[0] + n * dt if t_end is None or t_end >= t[-1] else t_end  # a t_end_s within the record: honoured
     else:
         if t_end is not None and t_end > t[-1] + 1e-9:
             raise DataError(f"[case] t_end_s = {t_end:g} s is past the input record's end {t[-1]:g} s, and "
                             "[input] after_end = 'stop' (set after_end = 'constant_velocity')",
-                            path=case.path if case else None)
+                            path=where)
         t_run = t_end
     base = _base(t, arrays, frame, pitch0, source)
     volunteer = subject == "volunteer"
@@ -280,7 +276,6 @@ def build(case: Case | None, kind: str, *, params=None, dt: float = 1e-4, t1_ang
     passive = load_passive(params_file)
     t_stop = base.t_end if t_run is None else t_run
     if volunteer and reflex is not None:
-        where = case.path if case is not None else None
         if reflex == "pulse":
             a = _pulse_axis(t, arrays, base, where)
             reflex = pulse_start(t, a)
@@ -295,7 +290,7 @@ def build(case: Case | None, kind: str, *, params=None, dt: float = 1e-4, t1_ang
         try:
             passive = case_reflex(passive, settings)
         except ParamError as exc:  # the set asks for a stimulus the case's pulse does not have: both named
-            raise ParamError(f"{params_file}: {exc} (the case: {case.path if case else 'the embedded pulse'})") from None
+            raise ParamError(f"{params_file}: {exc} (the case: {where or 'the embedded pulse'})") from None
         settings.update(reflex_amplitudes(passive))
     if case is None:
         settings["note"] = "embedded default (no data given)"

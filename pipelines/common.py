@@ -724,14 +724,10 @@ def main_guard(fn):
             code = fn()
             raise_if_signalled()      # a Ctrl-C that some C callback swallowed still ends the run
             return code
-        except UserError as exc:
+        except (UserError, ResourceError) as exc:
             with signals_quiet():
                 print(f"error: {exc}", file=sys.stderr)
-                return 2
-        except ResourceError as exc:
-            with signals_quiet():
-                print(f"error: {exc}", file=sys.stderr)
-                return 1
+                return 2 if isinstance(exc, UserError) else 1
         except KeyboardInterrupt:
             with signals_quiet():
                 print("interrupted", file=sys.stderr)
