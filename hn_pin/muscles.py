@@ -38,19 +38,22 @@ the sign of its moment arm summed over the levels it spans at the neutral postur
 **Reflex severity** (optional ``reflex_full_at``, m/s^2, with optionally the low anchor
 ``reflex_low_stimulus`` (m/s^2) and ``reflex_low_ceiling`` (1)): the reflex's ceiling, the most excitation it
 adds above rest, grows with the run's stimulus (the peak T1 acceleration of its pulse, applied with the case's
-reflex clock by hn_pin.runner.case_reflex): A on the line through the low anchor and (reflex_full_at, 1),
-within [0, 1] (hn_pin.passive.reflex_amplitude, the lumped reflex's law, whose anchor is (0, 0)), and
+reflex clock by hn_pin.runner.case_reflex). It is the lumped reflex's proportional law, A = stimulus /
+reflex_full_at, never below the anchor's floor, which grows in proportion up to reflex_low_ceiling at
+reflex_low_stimulus and holds it above (hn_pin.passive.reflex_amplitude; without the anchor, the floor is 0):
 
     u = a_rest + min(A, vestibular + stretch)    (A < 1; A = 1 is the law above).
 
 A ceiling, not a gain: a small demand (holding the head in a 1 g brake) meets the full reflex, a crash pulse
-the volunteer's effort for its severity. Anchored on neck-muscle EMG, which grows with the acceleration of
+the volunteer's effort for its severity. The floor is neck-muscle EMG, which grows with the acceleration of
 graded impacts and reaches 30-60 % of the maximal voluntary EMG at about 13 m/s^2 (Kumar et al. 2004, 2005,
-as hn_pin.passive states), and full at the identification case's stimulus, volunteer_muscles.toml's reflex
-yields more at 8 g than at 15 g, where it is identified. Without the anchor ((0, 0), the lumped reflex's
-proportional law) the response is flatter still, but a 1 g brake meets a ceiling of 3 % and the head falls
-forward; without the key the identified reflex saturates at every severity and the peak flexion grows almost
-in proportion to the pulse (validation/NECK.md shows all three).
+as hn_pin.passive states): at low severity the volunteer's effort is at least that. At crash severities the
+effort scales with the stimulus, as the lumped reflex's, up to full at the identification case's stimulus:
+the NBDL volunteers' signature (peak head flexion relative to T1 nearly the same at 8 and 15 g, issue 17), for
+which volunteer_muscles.toml's reflex yields more at 8 g than at 15 g. Without the floor a 1 g brake meets a
+ceiling of 3 % and the head falls forward; without the key the identified reflex saturates at every severity
+and the peak flexion grows almost in proportion to the pulse (validation/NECK.md shows all three). A line
+from the anchor to the full reflex (the law before, 0.73 at 8 g) is stiffer at 8 g than either.
 
 **Tone.** The rest activations a_rest hold the initial posture against gravity: a static optimisation, the
 least sum of squared activations that balances gravity and the passive forces at every joint, each
@@ -114,8 +117,9 @@ class Control:
     #: the stimulus (m/s^2, the peak T1 acceleration of the run's pulse) at which the reflex is full; inf: full
     #: at any severity ([muscles] reflex_full_at, optional)
     full_at: float = math.inf
-    #: the severity law's low anchor: the stimulus (m/s^2) and the reflex's ceiling there (1); (0, 0): the
-    #: lumped reflex's proportional law ([muscles] reflex_low_stimulus, reflex_low_ceiling, optional)
+    #: the severity law's low anchor: the stimulus (m/s^2) and the reflex's ceiling there (1), the floor's
+    #: top; (0, 0): no floor, the lumped reflex's proportional law ([muscles] reflex_low_stimulus,
+    #: reflex_low_ceiling, optional)
     low_stimulus: float = 0.0
     low_ceiling: float = 0.0
     #: the reflex's ceiling for the run's stimulus (hn_pin.passive.PassiveJoints.for_stimulus): the reflex's

@@ -350,23 +350,25 @@ def reflex_stimulus(a) -> float:
 def reflex_amplitude(full_at: float, peak: float | None, section: str, low_stimulus: float = 0.0,
                      low_level: float = 0.0) -> float:
     """The reflex severity law (module docstring), the lumped reflex's ([damping]) and the Hill muscles'
-    ([muscles]) alike: the line through (low_stimulus, low_level) and (full_at, 1) at the stimulus `peak`
-    (m/s^2, `reflex_stimulus`), within [0, 1]:
+    ([muscles]) alike, at the stimulus `peak` (m/s^2, `reflex_stimulus`): the proportional law up to the full
+    reflex at `full_at`, never below the low anchor's floor, which grows in proportion up to `low_level` at
+    `low_stimulus` and holds it there:
 
-        A = min(1, max(0, low_level + (1 - low_level) (peak - low_stimulus) / (full_at - low_stimulus)))
+        A = min(1, max(peak / full_at, low_level min(1, peak / low_stimulus)))
 
-    which is min(1, peak / full_at) for the default anchor (0, 0), exactly; 1 for an infinite `full_at` (a
-    set without reflex_full_at: the reflex full at any severity). A finite `full_at` with no stimulus (None:
-    the run has no T1 acceleration) or a negative or non-finite one is a ParamError naming [section]
-    reflex_full_at."""
+    which is min(1, peak / full_at) for the default anchor (0, 0), exactly (the floor is 0), and `low_level`
+    at any stimulus for an anchor at 0 m/s^2; 1 for an infinite `full_at` (a set without reflex_full_at: the
+    reflex full at any severity). A finite `full_at` with no stimulus (None: the run has no T1 acceleration)
+    or a negative or non-finite one is a ParamError naming [section] reflex_full_at."""
     if not math.isfinite(full_at):
         return 1.0
     if peak is None or not (math.isfinite(peak) and peak >= 0.0):
         raise ParamError(f"[{section}] reflex_full_at = {full_at:g} m/s^2 scales the reflex by the peak T1 "
                          f"acceleration of the run's pulse, but the run has {'none' if peak is None else peak}; "
                          "expected a run driven by a T1 acceleration (or a set without reflex_full_at)")
-    line = low_level + (1.0 - low_level) * (float(peak) - low_stimulus) / (full_at - low_stimulus)
-    return min(1.0, max(0.0, line))
+    peak = float(peak)
+    floor = low_level * (min(1.0, peak / low_stimulus) if low_stimulus > 0.0 else 1.0)
+    return min(1.0, max(peak / full_at, floor))
 
 
 def activation_level(s, duration, tau_rise, tau_decay):

@@ -198,10 +198,11 @@ def test_the_reflex_ceiling_bounds_the_excitation_above_rest(hn, muscle_set, ste
     np.testing.assert_allclose(xf[oa + ext], want, rtol=0, atol=1e-6)
 
 
-def test_a_muscle_sets_severity_law_loads_with_its_units_and_gives_the_ceiling_on_its_line(tmp_path, muscle_set):
+def test_a_muscle_sets_severity_law_loads_with_its_units_and_gives_the_ceiling_of_its_law(tmp_path, muscle_set):
     """[muscles] reflex_full_at (m/s^2, > 0) and its optional low anchor reflex_low_stimulus (m/s^2) and
-    reflex_low_ceiling (1), both or neither: PassiveJoints.for_stimulus gives the muscles the ceiling on the
-    line through the anchor ((0, 0) without it) and (reflex_full_at, 1), within [0, 1]; no stimulus, a wrong
+    reflex_low_ceiling (1), both or neither: PassiveJoints.for_stimulus gives the muscles the ceiling
+    stimulus / reflex_full_at, within [0, 1], never below the anchor's floor (none without it), which grows in
+    proportion to the anchor's ceiling at its stimulus and holds it above; no stimulus, a wrong
     unit, a missing partner or a non-physical value is refused with the file and the key."""
     import math
     import shutil
@@ -225,11 +226,15 @@ def test_a_muscle_sets_severity_law_loads_with_its_units_and_gives_the_ceiling_o
     assert prop.muscles.full_at == 200.0
     assert prop.for_stimulus(50.0).muscles.amplitude == 0.25 and prop.for_stimulus(400.0).muscles.amplitude == 1.0
     assert prop.for_stimulus(50.0).damping_law == prop.damping_law   # the joint damping is not the reflex's
-    line = load_passive(with_keys(full, low_s, low_c))
-    for stimulus, want in ((20.0, 0.4), (110.0, 0.7), (200.0, 1.0), (300.0, 1.0), (0.0, 0.4 - 0.6 * 20 / 180)):
-        assert line.for_stimulus(stimulus).muscles.amplitude == pytest.approx(want, rel=1e-14, abs=1e-15)
+    floor = load_passive(with_keys(full, low_s, low_c))
+    # the floor rises to 0.4 at 20 m/s^2 and holds it until the proportional law passes it at 80 m/s^2
+    for stimulus, want in ((0.0, 0.0), (10.0, 0.2), (20.0, 0.4), (60.0, 0.4), (80.0, 0.4), (110.0, 0.55),
+                           (200.0, 1.0), (300.0, 1.0)):
+        assert floor.for_stimulus(stimulus).muscles.amplitude == pytest.approx(want, rel=1e-14, abs=1e-15)
+    at_zero = load_passive(with_keys(full, low_s.replace("20.0", "0.0"), low_c))
+    assert at_zero.for_stimulus(0.0).muscles.amplitude == 0.4 == at_zero.for_stimulus(50.0).muscles.amplitude
     with pytest.raises(ParamError, match=r"\[muscles\] reflex_full_at = 200 m/s\^2.*none"):
-        line.for_stimulus(None)
+        floor.for_stimulus(None)
     bad = ((("reflex_full_at = { value = 0.0, unit = \"m/s^2\", source = \"t\" }",), "reflex_full_at", "must be > 0"),
            (("reflex_full_at = { value = 15.0, unit = \"g\", source = \"t\" }",), "reflex_full_at", "unit 'g'"),
            ((full, low_s), "reflex_low_stimulus", "reflex_low_ceiling"),

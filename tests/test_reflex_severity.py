@@ -1,6 +1,6 @@
 """The reflex's severity scaling (reflex_full_at of [damping] or [muscles], hn_pin.passive.reflex_amplitude):
-the lumped reflex's amplitude is min(1, stimulus / reflex_full_at), the Hill muscles' ceiling the line from
-an EMG anchor to 1 at reflex_full_at, the stimulus being the peak T1 acceleration of the run's pulse
+the lumped reflex's amplitude is min(1, stimulus / reflex_full_at), the Hill muscles' ceiling the same never
+below an EMG anchor's floor, the stimulus being the peak T1 acceleration of the run's pulse
 (hn_pin.runner.build). Checked: the law against its formula, every way a run is built (the pipeline's setup,
 the study seam, the sweep's) applying it alike, the shipped sets' values against the case they name, the
 identification case's run unchanged by it, a milder pulse meeting a weaker reflex, and the muscles' 1 g
@@ -123,12 +123,12 @@ def test_a_milder_pulse_meets_a_proportionally_weaker_reflex_and_flexes_further(
 
 
 def test_the_muscle_neck_meets_a_lower_ceiling_at_a_milder_pulse_and_holds_the_brake_as_the_full_reflex(hn, tmp_path):
-    """The shipped muscle set's EMG-anchored ceiling: at 15 g (the embedded pulse, NBDL's stimulus) the run is the
-    full reflex's; at 8 g the head flexes further than with the full reflex, and the run is the set run by hand
-    with the ceiling on the law's line at 8/15 of the embedded pulse's stimulus; in pipelines.rebound's 1 g
-    brake the ceiling is never reached: the brake runs exactly as with the full reflex. The lumped set's
-    proportional law (validation.neck's study) flattens the response more and lets the head fall forward in
-    the brake."""
+    """The shipped muscle set's ceiling: at 15 g (the embedded pulse, NBDL's stimulus) the run is the full
+    reflex's; at 8 g the head flexes further than with the full reflex, and the run is the set run by hand with
+    the ceiling of the law at 8/15 of the embedded pulse's stimulus, which is above the EMG floor there, so the
+    run is the proportional law's (validation.neck's study without the floor); in pipelines.rebound's 1 g brake
+    the floor's ceiling is never reached: the brake runs exactly as with the full reflex, where without the
+    floor the head falls forward."""
     from dataclasses import replace
 
     from hn_pin.passive import reflex_amplitude
@@ -138,12 +138,13 @@ def test_the_muscle_neck_meets_a_lower_ceiling_at_a_milder_pulse_and_holds_the_b
     runs, full, prop = ({g: y for g, _, y in neck.severity(hn, p)} for p in (neck.MUSCLE_SET, full_set, prop_set))
     np.testing.assert_array_equal(runs[15.0], full[15.0])
     assert np.max(runs[8.0]) > np.max(full[8.0]) + math.radians(5.0)
-    assert np.max(prop[8.0]) > np.max(runs[8.0]) and np.max(prop[8.0]) >= 0.9 * np.max(prop[15.0])
+    np.testing.assert_array_equal(runs[8.0], prop[8.0])
+    assert np.max(runs[8.0]) >= 0.9 * np.max(runs[15.0])      # the volunteers' signature (issue 17)
     setup = runner.build(None, "frontal", params=neck.MUSCLE_SET)
     m = setup.passive.muscles
-    a = reflex_amplitude(m.full_at, setup.settings["reflex_stimulus_m_s2"] * 8.0 / neck.NBDL_G, "muscles",
-                         m.low_stimulus, m.low_ceiling)
-    assert 0.45 < a < 1.0
+    stimulus = setup.settings["reflex_stimulus_m_s2"] * 8.0 / neck.NBDL_G
+    a = reflex_amplitude(m.full_at, stimulus, "muscles", m.low_stimulus, m.low_ceiling)
+    assert a == stimulus / m.full_at and m.low_ceiling < a < 1.0
     setup.base = setup.base.scaled(8.0 / neck.NBDL_G)
     setup.passive = replace(setup.passive, muscles=replace(m, amplitude=a))
     np.testing.assert_array_equal(runner.simulate(setup, hn).channels[C["head_t1_angle"]], runs[8.0])
@@ -218,15 +219,15 @@ def test_the_seeds_rear_scenario_scales_its_reflex_by_its_own_pulse(tmp_path):
 
 
 def test_the_seeds_rear_scenario_records_the_muscles_ceiling_for_its_pulse():
-    """pipelines.rear with the muscle set: run.json's muscle_reflex_amplitude is the ceiling on the set's line
-    at the pulse's stimulus (about half: the seed's 27 m/s^2 sled lies near the EMG anchor), as runner-built
-    runs record it."""
+    """pipelines.rear with the muscle set: run.json's muscle_reflex_amplitude is the set's ceiling at the
+    pulse's stimulus (the EMG floor's: the seed's 27 m/s^2 sled lies above the EMG anchor's 13 m/s^2 and far
+    below where the proportional law passes the floor), as runner-built runs record it."""
     from hn_pin.passive import reflex_amplitude
     from pipelines import rear
     m = load_passive(neck.MUSCLE_SET).muscles
     _, run = rear.run_rear(neck.MUSCLE_SET, dt=1e-4)
     want = reflex_amplitude(m.full_at, run.settings["reflex_stimulus_m_s2"], "muscles", m.low_stimulus, m.low_ceiling)
-    assert run.settings["muscle_reflex_amplitude"] == want and 0.45 < want < 0.5
+    assert run.settings["muscle_reflex_amplitude"] == want == m.low_ceiling
     assert run.settings["reflex_amplitude"] == 1.0   # its joint damping is constant: no lumped reflex
 
 
@@ -263,7 +264,7 @@ def test_the_rebounds_muscle_reflex_takes_its_strongest_pulses_stimulus(tmp_path
     assert (runs["both"].settings["muscle_reflex"] == runs["rear_only"].settings["muscle_reflex"]
             != runs["brake_only"].settings["muscle_reflex"])
     from hn_pin.passive import reflex_amplitude
-    m = load_passive(neck.MUSCLE_SET).muscles   # the shipped set: its ceiling on the EMG-anchored line
+    m = load_passive(neck.MUSCLE_SET).muscles   # the shipped set: its ceiling with the EMG floor
     _, shipped = run_phases(neck.MUSCLE_SET)
     for run in shipped.values():
         got = run.settings["muscle_reflex"]

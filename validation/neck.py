@@ -15,8 +15,8 @@ Four studies, each labelled fit or prediction where test data are involved:
 3. Severity: the frontal kind's embedded pulse (hn_pin.pulses.NBDL_DEFAULT) scaled to 8, 12 and 15 g
    (peak and velocity change in proportion), the lumped neck (volunteer.toml) against the muscle neck
    (volunteer_muscles.toml), each with and without its severity law, and the muscle neck with the lumped
-   set's proportional law (a study, `with_lumped_severity_law`): peak head flexion relative to T1, and each
-   neck's 1 g brake. No data needed. With data, the same on
+   set's proportional law without the EMG floor (a study, `with_lumped_severity_law`): peak head flexion
+   relative to T1, and each neck's 1 g brake. No data needed. With data, the same on
    NBDL 15 g's own mean T1 motion (x, z and its pitch, which the embedded pulse lacks) with its excursion
    scaled by 8/15 and 12/15 (hn_pin.motion.BaseMotion.scaled): a stand-in for the lower-severity runs,
    which are not in the data.
@@ -136,7 +136,7 @@ def without_reflex_scaling(params: Path, folder: Path) -> Path:
 def with_lumped_severity_law(params: Path, folder: Path) -> Path:
     """A copy of Hill-muscle set `params` in `folder` with the lumped reflex's proportional severity law:
     [muscles] reflex_full_at = volunteer.toml's [damping] reflex_full_at (NBDL 15 g's stimulus) and no low
-    anchor (hn_pin.muscles), a study beside the shipped set, whose ceiling is anchored on EMG."""
+    anchor (hn_pin.muscles), a study beside the shipped set, whose ceiling has the EMG floor."""
     full_at = load_toml(DEFAULT_VOLUNTEER)["damping"]["reflex_full_at"]
     def edit(doc):
         for key in SEVERITY_KEYS[1:]:
@@ -148,7 +148,7 @@ def with_lumped_severity_law(params: Path, folder: Path) -> Path:
 
 def _severity_curves(hn, case_dir: Path | None = None) -> dict:
     """The severity runs of the two necks: the lumped set (its reflex scaled by the stimulus), the same with
-    the reflex full at every severity, the Hill-muscle set (its reflex's ceiling anchored on EMG), the same
+    the reflex full at every severity, the Hill-muscle set (its reflex's ceiling with the EMG floor), the same
     with the reflex full at every severity, and with the lumped set's proportional law
     (`with_lumped_severity_law`)."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -161,7 +161,7 @@ def _volunteer_necks(folder: Path) -> dict:
             "lumped, reflex full at every severity": without_reflex_scaling(DEFAULT_VOLUNTEER, folder),
             "muscles (volunteer_muscles.toml)": MUSCLE_SET,
             "muscles, reflex full at every severity": without_reflex_scaling(MUSCLE_SET, folder),
-            "muscles, the lumped set's proportional law (not shipped)": with_lumped_severity_law(MUSCLE_SET, folder)}
+            "muscles without the EMG floor (not shipped)": with_lumped_severity_law(MUSCLE_SET, folder)}
 
 
 def _brake_sentence() -> str:
@@ -170,14 +170,16 @@ def _brake_sentence() -> str:
     from validation.defaults import brake_flexion_deg
     with tempfile.TemporaryDirectory() as tmp:
         deg = [(name, brake_flexion_deg(p)) for name, p in _volunteer_necks(Path(tmp)).items()]
-    return ("volunteer_muscles.toml's reflex has a ceiling, the most excitation it adds above rest, on the line "
-            f"from {EMG_ANCHOR[1]:g} at {EMG_ANCHOR[0]:g} m/s^2 (neck-muscle EMG of graded low-speed impacts, Kumar et "
-            "al. 2004, 2005) to full at NBDL 15 g's stimulus ([muscles] reflex_full_at, reflex_low_stimulus, "
-            "reflex_low_ceiling; `hn_pin.muscles`). The last row has the lumped set's proportional law instead (no "
-            "low anchor). Peak head flexion relative to T1 in `pipelines.rebound`'s 1 g brake alone (its stimulus 3 % "
-            "of NBDL's): " + "; ".join(f"{name} {v:.1f}°" for name, v in deg) + ". The proportional law flattens the "
-            "muscle neck's response most, but a 1 g brake then meets a ceiling of 3 % and the head falls forward; "
-            "the EMG-anchored ceiling is never reached in the brake, which runs as with the full reflex.")
+    return ("volunteer_muscles.toml's reflex has a ceiling, the most excitation it adds above rest: the lumped "
+            "set's proportional law up to full at NBDL 15 g's stimulus, never below a floor that grows in proportion "
+            f"up to {EMG_ANCHOR[1]:g} at {EMG_ANCHOR[0]:g} m/s^2 and holds it above (neck-muscle EMG of graded "
+            "low-speed impacts, Kumar et al. 2004, 2005; [muscles] reflex_full_at, reflex_low_stimulus, "
+            "reflex_low_ceiling; `hn_pin.muscles`). The last row has no floor. At 8, 12 and 15 g the proportional "
+            "law is above the floor, so the two rows are the same there. Peak head flexion relative to T1 in "
+            "`pipelines.rebound`'s 1 g brake alone (its stimulus 3 % of NBDL's): "
+            + "; ".join(f"{name} {v:.1f}°" for name, v in deg) + ". Without the floor a 1 g brake meets a "
+            "ceiling of 3 % and the head falls forward; the floor's ceiling is never reached in the brake, which "
+            "runs as with the full reflex.")
 
 
 def _severity_rows(curves: dict) -> list[str]:
