@@ -24,9 +24,14 @@ def test_one_fold_fits_on_the_others_and_predicts_the_one_left_out(data_dir):
     # the fit is the identified set re-scored through the pipelines' path: the batch's own best to 1e-6
     assert f["fit"] == pytest.approx(f["batch_fit"], abs=1e-6)
     assert 0.0 <= f["prediction"] <= 1.0 and 0.0 <= f["default_on_test"] <= 1.0
+    # the like-for-like fit: the fold's set on each other test alone, as the left-out test is rated
+    others = [u for u in load_case(data_dir / crossval.NBDL).tests if u != test]
+    assert sorted(f["alone"]) == sorted(f"{crossval.NBDL}[{u}]" for u in others) and len(others) >= 2
+    assert all(0.0 <= v <= 1.0 for v in f["alone"].values())
+    assert f["fit_alone"] == pytest.approx(np.mean(list(f["alone"].values())), rel=1e-12)
     lines = crossval.table([f], {test: 0.8}, 10, 3)
     row = next(ln for ln in lines if ln.startswith(f"| {test} | {f['fit']:.3f}"))
-    assert f"{f['fit'] - f['prediction']:+.3f}" in row
+    assert f"{f['fit'] - f['prediction']:+.3f}" in row and f"| {f['fit_alone'] - f['prediction']:+.3f} |" in row
 
 
 def test_the_fit_on_scored_on_rows_built_small_are_labelled_and_rated_as_the_pipelines_rate(data_dir):

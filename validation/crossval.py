@@ -14,11 +14,13 @@ Two tables, every number labelled fit or prediction:
    default springs: for each test T the space is identified (hn_pin.identify, differential evolution, the
    same budget and seed for every fold) on the case of the other tests ``nbdl-15g-frontal[-T]`` (their mean
    pulse drives the model, their mean +- SD is the reference), then the identified set is scored on T alone
-   (``nbdl-15g-frontal[T]``: T's own pulse, T's own response). Two losses: fit on the six (rated against
+   (``nbdl-15g-frontal[T]``: T's own pulse, T's own response). Three losses: fit on the six (rated against
    their mean curve) minus the prediction on T (rated against T's one curve), which mixes the cost of fitting
-   with the harder single-curve reference; and the in-sample score on T of the set identified on all seven
-   (the default volunteer.toml: the same reference as the prediction) minus the prediction, which isolates
-   what leaving T out costs. Beside them: T against the mean of the other tests (the level a model should
+   with the harder single-curve reference; the same set on each of the six alone (each test's own pulse and
+   curve, as T is scored: ``nbdl-15g-frontal[U]``), their mean, minus the prediction on T, the like-for-like
+   loss (a volunteer seen against one not seen, each on its own record); and the in-sample score on T of the
+   set identified on all seven (the default volunteer.toml: the same reference as the prediction) minus the
+   prediction, which isolates what leaving T out costs. Beside them: T against the mean of the other tests (the level a model should
    reach: volunteers differ). A set identified on the six (lumped or muscles) has its reflex full at the
    six's stimulus (their mean pulse's peak T1 acceleration: hn_pin.identify.with_reflex_full_at), as
    volunteer.toml and volunteer_muscles.toml at the seven's, so on T's own pulse the reflex scales with T's
@@ -91,8 +93,10 @@ def volunteer_space(path, folder: Path, translation: bool = False) -> idf.Space:
 def fold(data, test: str, budget: int, seed: int, dt: float, space: idf.Space | None = None,
          in_sample=DEFAULT_VOLUNTEER) -> dict:
     """One leave-one-out fold: identify `space` (default: the trapezoid's on the default springs) on the
-    other tests, score on `test`; `in_sample` is the same model identified on all tests (scored on `test`)."""
+    other tests, score on `test` and on each of the others alone (``fit_alone``: their mean); `in_sample` is
+    the same model identified on all tests (scored on `test`)."""
     train, held = f"{NBDL}[-{test}]", f"{NBDL}[{test}]"
+    alone = [f"{NBDL}[{u}]" for u in load_case(Path(data) / NBDL).tests if u != test]
     with tempfile.TemporaryDirectory() as tmp:
         res = idf.identify(space or volunteer_space(VOLUNTEER_SPACES[0][1], Path(tmp)), [train], data,
                            budget=budget, seed=seed, dt=dt)
@@ -100,9 +104,11 @@ def fold(data, test: str, budget: int, seed: int, dt: float, space: idf.Space | 
         doc = idf.with_reflex_full_at(doc, data, [train])[0]  # as volunteer.toml: full at its case's stimulus
         (Path(tmp) / "params.toml").write_text(idf.dump_toml(doc))
         (Path(tmp) / "springs.toml").write_text(idf.dump_toml(sdoc))
-        scores = idf.rescore(Path(tmp) / "params.toml", [train, held], data, dt)
+        scores = idf.rescore(Path(tmp) / "params.toml", [train, held, *alone], data, dt)
     default = idf.rescore(in_sample, [held], data, dt)
     return {"test": test, "fit": scores[train]["iso18571_mean"], "prediction": scores[held]["iso18571_mean"],
+            "alone": {u: scores[u]["iso18571_mean"] for u in alone},
+            "fit_alone": float(np.mean([scores[u]["iso18571_mean"] for u in alone])),
             "default_on_test": default[held]["iso18571_mean"], "values": res.best.values, "runs": res.runs,
             "batch_fit": res.best.score}
 
@@ -176,13 +182,16 @@ def loo_table(name: str, path, folds: list[dict], vs_others: dict, budget: int, 
     L = [f"## Leave one volunteer out, NBDL 15 g frontal: {name} (`{idf.shown_path(path)}` on the default springs, "
          f"differential evolution, budget {budget} runs per fold, seed {seed})", "",
          "| left-out test | fit: identified on the other 6 | prediction: the left-out test | loss vs the fit on 6 "
+         "| fit: the 6 each alone (mean) | loss vs the 6 alone "
          f"| {Path(in_sample).name} on the test (fit: identified on all 7) | loss vs in-sample | test vs mean of the others (inter-volunteer) |",
-         "|---|---|---|---|---|---|---|"]
+         "|---|---|---|---|---|---|---|---|---|"]
     for f in folds:
         L.append(f"| {f['test']} | {f['fit']:.3f} | {f['prediction']:.3f} | {f['fit'] - f['prediction']:+.3f} | "
+                 f"{f['fit_alone']:.3f} | {f['fit_alone'] - f['prediction']:+.3f} | "
                  f"{f['default_on_test']:.3f} | {f['default_on_test'] - f['prediction']:+.3f} | {vs_others[f['test']]:.3f} |")
     m = lambda k: float(np.mean([f[k] for f in folds]))  # noqa: E731
     L += [f"| **mean** | **{m('fit'):.3f}** | **{m('prediction'):.3f}** | **{m('fit') - m('prediction'):+.3f}** | "
+          f"{m('fit_alone'):.3f} | **{m('fit_alone') - m('prediction'):+.3f}** | "
           f"{m('default_on_test'):.3f} | **{m('default_on_test') - m('prediction'):+.3f}** | "
           f"{np.mean(list(vs_others.values())):.3f} |", "",
           "Identified values per fold:", "",
@@ -194,15 +203,18 @@ def loo_table(name: str, path, folds: list[dict], vs_others: dict, budget: int, 
 
 
 def loo_summary(rows, budget: int, seed: int) -> list[str]:
-    """One line per leave-one-out model: mean fit, prediction and the two losses."""
+    """One line per leave-one-out model: mean fit, prediction and the three losses."""
     L = [f"## Leave one volunteer out: the models side by side (NBDL 15 g, budget {budget} runs per fold, seed {seed})", "",
-         "| volunteer model | fit on 6 (mean) | prediction on the 7th (mean) | loss vs the fit on 6 | loss vs in-sample |",
-         "|---|---|---|---|---|"]
-    for name, fit, pred, ins in rows:
-        L.append(f"| {name} | {fit:.3f} | {pred:.3f} | {fit - pred:+.3f} | {ins - pred:+.3f} |")
-    return L + ["", "In-sample: the model's set identified on all 7 (volunteer.toml, the default; "
-                "volunteer_muscles.toml for the muscle neck) scored on the same left-out test, the same reference "
-                "as the prediction. The tables per model follow.", ""]
+         "| volunteer model | fit on 6 (mean) | prediction on the 7th (mean) | loss vs the fit on 6 | "
+         "loss vs the 6 alone | loss vs in-sample |",
+         "|---|---|---|---|---|---|"]
+    for name, fit, pred, alone, ins in rows:
+        L.append(f"| {name} | {fit:.3f} | {pred:.3f} | {fit - pred:+.3f} | {alone - pred:+.3f} | {ins - pred:+.3f} |")
+    return L + ["", "Fit on 6: the fold's set rated against the six's mean curve, on their mean pulse (the case it "
+                "was identified on). The 6 alone: the same set on each of the six, each on its own pulse against "
+                "its own curve, as the seventh is rated (the like-for-like loss). In-sample: the model's set "
+                "identified on all 7 (volunteer.toml, the default; volunteer_muscles.toml for the muscle neck) scored "
+                "on the same left-out test, the same reference as the prediction. The tables per model follow.", ""]
 
 
 def table(folds: list[dict], vs_others: dict, budget: int, seed: int, name: str = "trapezoid",
@@ -246,7 +258,7 @@ def main(argv=None) -> int:
                 folds.append(fold(root, t, args.budget, args.seed, args.dt, space, in_sample))
         lines += loo_table(name, path, folds, vs, args.budget, args.seed, in_sample)
         m = lambda k: float(np.mean([f[k] for f in folds]))  # noqa: E731
-        summary.append((name, m("fit"), m("prediction"), m("default_on_test")))
+        summary.append((name, m("fit"), m("prediction"), m("fit_alone"), m("default_on_test")))
     lines[len(HEAD):len(HEAD)] = loo_summary(summary, args.budget, args.seed)
     write_text_atomic(args.out, "\n".join(lines))
     print(f"crossval: -> {args.out}")
