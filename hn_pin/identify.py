@@ -48,6 +48,10 @@ Objective (minimised) of one parameter set x over the cases c = 1..n_c::
   not drop toward the end of range.
 - Positive damping is a hard constraint: the damping bounds must be > 0 (:data:`PHYSICAL`), and a variant
   whose c(t) is not > 0 over the run is refused (rated as a failed run).
+- Holding the resting posture is a hard constraint for a volunteer space's Hill-muscle neck (:func:`holds_rest`,
+  ``hn_pin.simulation.REST_HOLD``): a controller whose reflex loop, with its delays, is unstable at rest (the
+  head drifts off the posture after a small kick) is refused, however it rates on a crash run too short to
+  show it.
 
 Optimiser: ``scipy.optimize.differential_evolution(..., vectorized=True, updating="deferred")`` on the unit
 cube (log or linear per parameter). Why: with ``updating="deferred"`` a whole generation's trial vectors
@@ -84,7 +88,7 @@ from .passive import DEFAULT_CADAVER, DEFAULT_VOLUNTEER, PARAMS_DIR, SpringLaws
 
 __all__ = ["evaluate_points", "IdentifyError", "Parameter", "Space", "SegmentTests", "Evaluation", "Result", "PHYSICAL", "SETS",
            "SPACES_DIR", "DEFAULT_SPACES", "WORST_RATING", "load_space", "space_from_doc", "population_plan",
-           "stiffening_penalty", "damping_positive", "identify", "parameter_doc", "dump_toml", "rescore",
+           "stiffening_penalty", "damping_positive", "holds_rest", "identify", "parameter_doc", "dump_toml", "rescore",
            "provenance", "shown_path", "today", "check_cases", "with_reflex_full_at"]
 
 SPACES_DIR = PARAMS_DIR / "spaces"
@@ -446,6 +450,21 @@ def stiffening_penalty(springs: SpringLaws, n: int = 400) -> float:
     return total
 
 
+def holds_rest(passive, hn=None):
+    """True if an active Hill-muscle neck holds its resting posture (hn_pin.simulation.REST_HOLD: the head's
+    rotation relative to T1 within its tolerance after a small kick, at each T1 inclination); otherwise the
+    reason, one line."""
+    from .simulation import REST_HOLD, rest_deviation_deg
+    for incline in REST_HOLD["inclines_deg"]:
+        dev = rest_deviation_deg(passive, hn, incline)
+        if not dev <= REST_HOLD["tolerance_deg"]:
+            return (f"the neck does not hold its resting posture: at a T1 inclination of {incline:g} deg its head "
+                    f"moves {dev:.3g} deg (more than {REST_HOLD['tolerance_deg']:g}) within {REST_HOLD['t_end_s']:g} s "
+                    f"of a {REST_HOLD['kick_rad_s']:g} rad/s kick (its reflex loop is unstable at rest: "
+                    "hn_pin.simulation.REST_HOLD)")
+    return True
+
+
 def damping_positive(passive, t_end: float, n: int = 2001) -> bool:
     """c(t) > 0 over [0, t_end] (positive damping)."""
     from .passive import _on_grid
@@ -512,6 +531,7 @@ class _Objective:
         self.executor, self.chunks, self.segments, self.progress = executor, chunks, segments, progress
         self.preps = preps
         self.history, self.generation = [], 0
+        self.hn = None   # the chain of the rest-hold test (holds_rest), loaded on first use
 
     def evaluate(self, U) -> list[Evaluation]:
         sp, ob = self.space, self.space.objective
@@ -525,6 +545,13 @@ class _Objective:
                 v = sp.variant(u)
                 if not all(damping_positive(v, self.preps[c].settings["t_end"] or 1.0) for c in self.cases):
                     refused[i] = "parameters: damping c(t) not > 0 over the run (positive damping)"
+                elif sp.set == "volunteer" and v.muscles is not None:
+                    if self.hn is None:
+                        from .model import load_model
+                        self.hn = load_model()
+                    held = holds_rest(v, self.hn)
+                    if held is not True:
+                        refused[i] = f"parameters: {held}"
                 if ob["segment_tests"]:
                     p["segment_tests"] = self.segments.penalty(v.springs)
                 p["stiffening"] = stiffening_penalty(v.springs)
@@ -796,8 +823,8 @@ def with_reflex_full_at(doc: dict, data, cases) -> tuple[dict, str]:
         from .muscles import EMG_ANCHOR
         s0, c0, why = EMG_ANCHOR
         keys = {"reflex_full_at": {"value": peak, "unit": "m/s^2", "source": stimulus + (
-                    "where the reflex's ceiling is full; below it the ceiling falls along the line to the low anchor "
-                    "(hn_pin.muscles)")},
+                    "where the reflex's ceiling is full; below it the ceiling falls in proportion to the stimulus, "
+                    "never below the low anchor's floor (hn_pin.muscles)")},
                 "reflex_low_stimulus": {"value": s0, "unit": "m/s^2", "source": why},
                 "reflex_low_ceiling": {"value": c0, "unit": "1", "source": why}}
     doc = {**doc, section: {**table, **keys}}

@@ -14,6 +14,7 @@ checked against `MAX_RUN_BYTES`.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,7 +22,7 @@ import numpy as np
 from . import channels as chn
 from .dynamics import Chain
 from .errors import UserError
-from .integrate import Trajectory, simulate
+from .integrate import IntegrationError, Trajectory, simulate
 from .model import HeadNeck, load_model
 from .motion import BaseMotion
 from .names import JOINT_LEVEL
@@ -29,8 +30,8 @@ from .statics import equilibrium, muscle_tone
 from .forces import Forces
 
 
-__all__ = ["ANATOMICAL_LIMITS_DEG", "HEAD_T1_LIMIT_DEG", "MAX_RUN_BYTES", "Run", "RunError", "SEGMENT_ROM_DEG", "initial_posture",
-           "reflex_warnings", "run_bytes", "run_warnings", "simulate_run"]
+__all__ = ["ANATOMICAL_LIMITS_DEG", "HEAD_T1_LIMIT_DEG", "MAX_RUN_BYTES", "REST_HOLD", "Run", "RunError", "SEGMENT_ROM_DEG",
+           "initial_posture", "reflex_warnings", "rest_deviation_deg", "run_bytes", "run_warnings", "simulate_run"]
 
 
 class RunError(UserError):
@@ -189,14 +190,15 @@ def run_warnings(t, q, springs, head_t1=None) -> list[str]:
 def simulate_run(base: BaseMotion, passive, t_end: float | None = None, dt: float = 1e-4,
                  output_dt: float | None = None, tone: bool = True, initial: str = "neutral",
                  hn: HeadNeck | None = None, with_channels: bool = True, contact: bool = False,
-                 muscles: str = "active") -> Run:
+                 muscles: str = "active", v0=None) -> Run:
     """Simulate the chain driven by `base` from its start to t_end (default: its end), step dt (s).
 
     contact: with the head-chest contact (the parameter set's [contact] law, hn_pin.contact). muscles: how a
     set's Hill muscles act (hn_pin.muscles.MODES: "active", "passive", "none"). A parameter
     set with a [translation] section runs on hn's translational variant (hn_pin.translation):
     the Run's traj, tone and q0 are then the rotations' (as for the rigid chain), `full` the whole
-    trajectory, `full_tone` the tone of every neck coordinate (N.m and N)."""
+    trajectory, `full_tone` the tone of every neck coordinate (N.m and N). v0: the neck coordinates' initial
+    velocities (rad/s and m/s, one per coordinate of that model; default at rest), a kick from the posture."""
     hn = hn or load_model()
     if tone and initial == "passive":
         raise RunError("initial='passive' is the sagged posture without muscle tone; use tone=False")
@@ -210,7 +212,11 @@ def simulate_run(base: BaseMotion, passive, t_end: float | None = None, dt: floa
     chain = Chain(hn_run, forces, base, tau_tone)
     t_end = base.t_end if t_end is None else t_end
     _check_size(base.t0, t_end, dt, output_dt, hn_run.model.nq)
-    traj = simulate(chain, q0[hn.nb:], np.zeros(hn_run.nn), t_end, dt, output_dt=output_dt)
+    if v0 is None:
+        v0 = np.zeros(hn_run.nn)
+    elif np.shape(v0) != (hn_run.nn,) or not np.all(np.isfinite(v0)):
+        raise RunError(f"v0: expected {hn_run.nn} finite initial velocities of the neck coordinates, got {v0!r}")
+    traj = simulate(chain, q0[hn.nb:], np.asarray(v0, float), t_end, dt, output_dt=output_dt)
     ch = chn.compute(chain, traj) if with_channels else {}
     settings = {"dt_s": dt, "output_dt_s": output_dt or dt, "t_end_s": t_end, "muscle_tone": bool(tone),
                 "initial_posture": initial, "t1_pitch0_rad": float(q_b[2]), "base_motion": base.source,
@@ -230,3 +236,30 @@ def simulate_run(base: BaseMotion, passive, t_end: float | None = None, dt: floa
                                "damping_shear_N_s_m": tr.c_shear, "damping_axial_N_s_m": tr.c_axial}
     return Run(rtraj, ch, tau_tone[rot], np.concatenate([q0[:hn.nb], q0[hn.nb:][rot]]), settings,
                run_warnings(rtraj.t, rtraj.q, passive.springs) + late, full=traj, full_tone=tau_tone, forces=forces)
+
+
+#: The rest-hold test of an active neck (`rest_deviation_deg`): a kick of the head joint (C0-C1, rad/s) from
+#: the resting posture, held for a time (s) at a step (s), at each T1 inclination (deg; those of the seed's
+#: muscle-tone criterion in tests/test_muscles.py), and the largest deviation of the head's rotation relative
+#: to T1 a neck that holds its posture may show (deg). The kick is a head rate of 3 deg/s, far below a crash's
+#: (NBDL: 20-30 rad/s); a stable neck's deviation stays a fraction of a degree (volunteer_muscles.toml's:
+#: 0.2-0.5 deg), one whose reflex loop is unstable at rest grows to its end of range (hn-pin's criterion,
+#: issue 17: the identification refuses such a controller, hn_pin.identify).
+REST_HOLD = {"kick_rad_s": 0.05, "t_end_s": 1.0, "dt_s": 1e-3, "inclines_deg": (0.0, 35.0), "tolerance_deg": 1.0}
+
+
+def rest_deviation_deg(passive, hn: HeadNeck | None = None, incline_deg: float = 0.0) -> float:
+    """The largest deviation (deg) of the head's rotation relative to T1 from its resting posture over
+    REST_HOLD's time after REST_HOLD's kick of the head joint, T1 still at `incline_deg` (deg), muscle tone
+    and reflexes on: the rest-hold test (REST_HOLD). A NaN or an integration failure is infinite."""
+    hn = hn or load_model()
+    hn_run = Forces.of(passive, hn, False, "active").hn
+    v0 = np.zeros(hn_run.nn)  # the head joint is the chain's last coordinate (a translational chain's: its rotation)
+    v0[-1 if hn_run.levels is None else hn_run.levels[-1][2]] = REST_HOLD["kick_rad_s"]
+    try:
+        run = simulate_run(BaseMotion.still(np.radians(incline_deg), REST_HOLD["t_end_s"]), passive,
+                           dt=REST_HOLD["dt_s"], tone=True, hn=hn, with_channels=False, muscles="active", v0=v0)
+    except IntegrationError:
+        return math.inf
+    dev = np.abs((run.traj.q - run.traj.q[0]).sum(axis=1))
+    return float(np.degrees(dev.max())) if np.all(np.isfinite(dev)) else math.inf
