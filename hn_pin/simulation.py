@@ -242,9 +242,10 @@ def simulate_run(base: BaseMotion, passive, t_end: float | None = None, dt: floa
 #: the resting posture, held for a time (s) at a step (s), at each T1 inclination (deg; those of the seed's
 #: muscle-tone criterion in tests/test_muscles.py), and the largest deviation of the head's rotation relative
 #: to T1 a neck that holds its posture may show (deg). The kick is a head rate of 3 deg/s, far below a crash's
-#: (NBDL: 20-30 rad/s); a stable neck's deviation stays a fraction of a degree (volunteer_muscles.toml's:
-#: 0.2-0.5 deg), one whose reflex loop is unstable at rest grows to its end of range (hn-pin's criterion,
-#: issue 17: the identification refuses such a controller, hn_pin.identify).
+#: (NBDL: 20-30 rad/s); a neck that holds its rest settles within a degree (volunteer_muscles.toml's
+#: 0.8 deg, near the tolerance: its identification pressed against it; with its vestibular rate gain at 0.29
+#: s/rad, 0.2-0.4 deg), one whose reflex loop is unstable at rest grows to its end of range (hn-pin's
+#: criterion, issue 17: the identification refuses such a controller, hn_pin.identify).
 REST_HOLD = {"kick_rad_s": 0.05, "t_end_s": 1.0, "dt_s": 1e-3, "inclines_deg": (0.0, 35.0), "tolerance_deg": 1.0}
 
 
