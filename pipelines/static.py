@@ -3,7 +3,10 @@
     python -m pipelines.static [--t1-angle 35] [--duration 1.0] [--no-muscle-tone] [--out out/static]
 
 With muscle tone the chain must hold its posture (every relative angle within 1e-4 degrees); without it
-the head sinks under gravity. Writes summary.json, timeseries.csv, run.json and plots/.
+the head sinks under gravity. A parameter set with Hill muscles (`--params`, e.g. volunteer_muscles.toml)
+also gets the rest-hold test of its reflex control at that T1 inclination (hn_pin.simulation.REST_HOLD: the
+head kicked at 0.05 rad/s must stay within 1 deg for 1 s; the identification's constraint): summary.json's
+``rest_hold_deg`` and ``rest_hold``. Writes summary.json, timeseries.csv, run.json and plots/.
 """
 from __future__ import annotations
 
@@ -16,7 +19,7 @@ from hn_pin.motion import BaseMotion
 from hn_pin.names import NECK_JOINTS
 from hn_pin.passive import DEFAULT_VOLUNTEER, load_passive
 from hn_pin.plots import time_plot
-from hn_pin.simulation import simulate_run
+from hn_pin.simulation import REST_HOLD, rest_deviation_deg, simulate_run
 
 from .common import (check_output, check_steps, finish, main_guard, output, parser, positive_float, report_warnings,
                      t1_angle, view)
@@ -44,6 +47,9 @@ def run_static(t1_angle_deg: float, duration: float, tone: bool, params=None, dt
                "max_drift_by_joint_deg": dict(zip(NECK_JOINTS, np.degrees(
                    np.max(np.abs(run.traj.q - run.traj.q[0]), axis=0)).tolist())),
                "head_pitch_change_deg": float(np.degrees(run.traj.q[-1].sum() - run.traj.q[0].sum()))}
+    if passive.muscles is not None and tone:   # the reflex loop's own stability at rest
+        dev = rest_deviation_deg(passive, hn, t1_angle_deg)
+        summary.update(rest_hold_deg=dev, rest_hold=bool(dev <= REST_HOLD["tolerance_deg"]))
     return hn, run, summary
 
 
@@ -70,6 +76,10 @@ def main(argv=None) -> int:
         print(f"T1 {args.t1_angle:g} deg, muscle tone {'on' if summary['muscle_tone'] else 'off'}: "
               f"max relative-angle drift {summary['max_relative_angle_drift_deg']:.3g} deg over {args.duration:g} s "
               f"-> {args.out}")
+        if "rest_hold" in summary:
+            print(f"rest hold (Hill muscles): a {REST_HOLD['kick_rad_s']:g} rad/s kick at the head moves it "
+                  f"{summary['rest_hold_deg']:.3g} deg within {REST_HOLD['t_end_s']:g} s: "
+                  f"{'holds' if summary['rest_hold'] else 'does not hold'} (tolerance {REST_HOLD['tolerance_deg']:g} deg)")
         report_warnings(run)
         view(args, run, hn, title)
         return 0

@@ -23,6 +23,18 @@ def test_static_holds_posture_with_tone_and_sinks_without(tmp_path):
     assert off["muscle_tone"] is False and off["max_relative_angle_drift_deg"] > 1.0
     for f in ("timeseries.csv", "run.json", "plots/relative_angles.png", "plots/posture.png", "playback.html"):
         assert (tmp_path / "on" / f).is_file(), f
+    assert "rest_hold" not in on   # no Hill muscles: no reflex loop to test
+
+
+def test_static_with_hill_muscles_reports_the_rest_hold_of_their_reflex_control(tmp_path, capsys):
+    from hn_pin.passive import PARAMS_DIR, load_passive
+    from hn_pin.simulation import rest_deviation_deg
+    params = PARAMS_DIR / "volunteer_muscles.toml"
+    assert static.main(["--t1-angle", "35", "--duration", "0.2", "--params", str(params), "--out", str(tmp_path / "m")]) == 0
+    summary = json.loads((tmp_path / "m" / "summary.json").read_text())
+    assert summary["max_relative_angle_drift_deg"] < 1e-4 and summary["rest_hold"] is True
+    assert summary["rest_hold_deg"] == rest_deviation_deg(load_passive(params), None, 35.0)
+    assert "rest hold (Hill muscles): a 0.05 rad/s kick at the head moves it" in capsys.readouterr().out
 
 
 @pytest.fixture(scope="module")
