@@ -88,7 +88,7 @@ from .passive import DEFAULT_CADAVER, DEFAULT_VOLUNTEER, PARAMS_DIR, SpringLaws
 
 __all__ = ["evaluate_points", "IdentifyError", "Parameter", "Space", "SegmentTests", "Evaluation", "Result", "PHYSICAL", "SETS",
            "SPACES_DIR", "DEFAULT_SPACES", "WORST_RATING", "load_space", "space_from_doc", "population_plan",
-           "stiffening_penalty", "damping_positive", "holds_rest", "identify", "parameter_doc", "dump_toml", "rescore",
+           "stiffening_penalty", "damping_positive", "holds_rest", "REST_REFUSAL", "identify", "parameter_doc", "dump_toml", "rescore",
            "provenance", "shown_path", "today", "check_cases", "with_reflex_full_at"]
 
 SPACES_DIR = PARAMS_DIR / "spaces"
@@ -450,6 +450,10 @@ def stiffening_penalty(springs: SpringLaws, n: int = 400) -> float:
     return total
 
 
+#: How a candidate refused by the rest-hold constraint (`holds_rest`) begins its reason.
+REST_REFUSAL = "the neck does not hold its resting posture"
+
+
 def holds_rest(passive, hn=None):
     """True if an active Hill-muscle neck holds its resting posture (hn_pin.simulation.REST_HOLD: the head's
     rotation relative to T1 within its tolerance after a small kick, at each T1 inclination); otherwise the
@@ -458,7 +462,7 @@ def holds_rest(passive, hn=None):
     for incline in REST_HOLD["inclines_deg"]:
         dev = rest_deviation_deg(passive, hn, incline)
         if not dev <= REST_HOLD["tolerance_deg"]:
-            return (f"the neck does not hold its resting posture: at a T1 inclination of {incline:g} deg its head "
+            return (f"{REST_REFUSAL}: at a T1 inclination of {incline:g} deg its head "
                     f"moves {dev:.3g} deg (more than {REST_HOLD['tolerance_deg']:g}) within {REST_HOLD['t_end_s']:g} s "
                     f"of a {REST_HOLD['kick_rad_s']:g} rad/s kick (its reflex loop is unstable at rest: "
                     "hn_pin.simulation.REST_HOLD)")

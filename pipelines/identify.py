@@ -126,6 +126,10 @@ def main(argv=None) -> int:
         for k, v in summary["best_values"].items():
             print(f"  {k} = {v:.6g}")
         print(f"  reflex severity: {summary['reflex_severity']}")
+        if summary["failed"]:
+            print(f"  {summary['failed']} of {len(res.history)} parameter sets failed or were refused (rated 0), "
+                  f"{summary['refused_rest_hold']} of them because they could not hold the resting posture "
+                  "(hn_pin.identify.holds_rest); identify.json's history has each reason")
         return 0
     return main_guard(go)
 
@@ -192,6 +196,7 @@ def write_outputs(d: Path, res: idf.Result, data, dt: float, where: str) -> dict
                      "per_case": e.cases, "per_channel": e.channels, "penalties": e.penalties, "values": e.values,
                      "errors": e.errors} for e in res.history],
         "failed": sum(1 for e in res.history if e.errors),
+        "refused_rest_hold": sum(1 for e in res.history if any(idf.REST_REFUSAL in m for m in e.errors.values())),
     }
     write_json(d / "identify.json", summary)
     (d / "plots").mkdir(exist_ok=True)

@@ -66,3 +66,19 @@ def test_the_identification_refuses_a_controller_that_cannot_hold_its_rest(data_
     assert not ok.errors and ok.score > 0.3
     assert refused.score == idf.WORST_RATING
     assert "does not hold its resting posture" in refused.errors["nbdl-15g-frontal"]
+
+
+def test_the_identify_pipeline_counts_and_names_the_refused_controllers(data_dir, tmp_path, capsys):
+    """python -m pipelines.identify on the muscle space, built small: identify.json's refused_rest_hold is the
+    number of parameter sets whose reason is the rest hold, and the run says how many there were."""
+    import json
+
+    from pipelines import identify as pipe
+    out = tmp_path / "id"
+    assert pipe.main(["--set", "volunteer", "--cases", "nbdl-15g-frontal", "--budget", "12", "--space",
+                      str(idf.SPACES_DIR / "volunteer_muscles.toml"), "--out", str(out)]) == 0
+    rep = json.loads((out / "identify.json").read_text())
+    refused = [h for h in rep["history"] if any(idf.REST_REFUSAL in m for m in h["errors"].values())]
+    assert rep["refused_rest_hold"] == len(refused) >= 1 and rep["failed"] >= len(refused)
+    assert all(h["score"] == idf.WORST_RATING for h in refused)
+    assert f"{rep['refused_rest_hold']} of them because they could not hold the resting posture" in capsys.readouterr().out
