@@ -52,8 +52,10 @@ effort scales with the stimulus, as the lumped reflex's, up to full at the ident
 the NBDL volunteers' signature (peak head flexion relative to T1 nearly the same at 8 and 15 g, issue 17), for
 which volunteer_muscles.toml's reflex yields more at 8 g than at 15 g. Without the floor a 1 g brake meets a
 ceiling of 3 % and the head falls forward; without the key the identified reflex saturates at every severity
-and the peak flexion grows almost in proportion to the pulse (validation/NECK.md shows all three). A line
-from the anchor to the full reflex (the law before, 0.73 at 8 g) is stiffer at 8 g than either.
+and the peak flexion grows almost in proportion to the pulse (validation/NECK.md shows all three). The
+law before, a line from the anchor to the full reflex, kept a ceiling of 0.73 at 8 g (this law: 0.53), and
+the neck was stiffer there (8 g / 15 g on NBDL's motion: 0.75 with the set of the time, 0.97 with this
+law).
 
 **Tone.** The rest activations a_rest hold the initial posture against gravity: a static optimisation, the
 least sum of squared activations that balances gravity and the passive forces at every joint, each
