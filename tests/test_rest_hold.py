@@ -82,3 +82,21 @@ def test_the_identify_pipeline_counts_and_names_the_refused_controllers(data_dir
     assert rep["refused_rest_hold"] == len(refused) >= 1 and rep["failed"] >= len(refused)
     assert all(h["score"] == idf.WORST_RATING for h in refused)
     assert f"{rep['refused_rest_hold']} of them because they could not hold the resting posture" in capsys.readouterr().out
+
+
+def test_a_translational_muscle_neck_is_kicked_on_its_head_rotation(hn):
+    """With a [translation] section the chain has 24 coordinates (per level x, z, rotation): the kick goes on
+    the head joint's rotation, and v0 must have the translational model's length."""
+    from hn_pin.forces import Forces
+    muscles = load_passive(MUSCLE_SET)
+    moving = replace(muscles, translation=load_passive(PARAMS_DIR / "volunteer_translational.toml").translation)
+    hn_t = Forces.of(moving, hn, False, "active").hn
+    assert hn_t.nn == 24
+    assert 0.0 < rest_deviation_deg(moving, hn, 0.0) < math.inf
+    kick = np.zeros(hn_t.nn)
+    kick[hn_t.levels[-1][2]] = REST_HOLD["kick_rad_s"]
+    run = simulate_run(BaseMotion.still(0.0, 0.01), moving, dt=1e-4, hn=hn, with_channels=False, v0=kick)
+    np.testing.assert_array_equal(run.full.v[0], kick)
+    assert run.traj.v[0, -1] == REST_HOLD["kick_rad_s"]   # the rotations' view: the head joint's rate
+    with pytest.raises(RunError, match="v0: expected 24 finite initial velocities"):
+        simulate_run(BaseMotion.still(0.0, 0.01), moving, dt=1e-4, hn=hn, v0=np.zeros(hn.nn))
