@@ -28,6 +28,7 @@ from .motion import BaseMotion
 from .names import JOINT_LEVEL
 from .statics import equilibrium, muscle_tone
 from .forces import Forces
+from .translation import model_for
 
 
 __all__ = ["ANATOMICAL_LIMITS_DEG", "HEAD_T1_LIMIT_DEG", "MAX_RUN_BYTES", "REST_HOLD", "Run", "RunError", "SEGMENT_ROM_DEG",
@@ -254,7 +255,7 @@ def rest_deviation_deg(passive, hn: HeadNeck | None = None, incline_deg: float =
     REST_HOLD's time after REST_HOLD's kick of the head joint, T1 still at `incline_deg` (deg), muscle tone
     and reflexes on: the rest-hold test (REST_HOLD). A NaN or an integration failure is infinite."""
     hn = hn or load_model()
-    hn_run = Forces.of(passive, hn, False, "active").hn
+    hn_run = model_for(passive, hn)  # the model the run is on (hn_pin.forces.Forces.of's)
     v0 = np.zeros(hn_run.nn)  # the head joint is the chain's last coordinate (a translational chain's: its rotation)
     v0[-1 if hn_run.levels is None else hn_run.levels[-1][2]] = REST_HOLD["kick_rad_s"]
     try:
