@@ -356,8 +356,9 @@ FR = 5
 def chain_frames(q, xf, xi, frames, axes):
     """The neck's frames in the T1 frame: frames[k] = (x, z, pitch, cos pitch, sin pitch) of coordinate k's
     frame after its own motion (m, rad; FR columns: the points on a frame share its turn), axes[k] = (kind,
-    a, b): for a revolute joint (0, x, z) its centre, for a prismatic one (1, x, z) its unit direction. Each coordinate's frame is its parent's (k - 1; T1 for k = 0) moved by the
-    joint's placement, then by the joint."""
+    a, b): for a revolute joint (0, x, z) its centre, for a prismatic one (1, x, z) its unit direction. Each
+    coordinate's frame is its parent's (k - 1; T1 for k = 0) moved by the joint's placement, then by the
+    joint."""
     nn = xi[XI_NN]
     o = xi[XI_OKIN]
     x, z, phi = 0.0, 0.0, 0.0
